@@ -1,0 +1,39 @@
+# haptic-glance: the two commands are `make demo` and `make test`; each does all set-up itself
+# (.venv with pinned requirements, colcon build of ros_ws) and re-running costs seconds.
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV := .venv
+RUN := tools/ros_env.sh
+
+VENV_STAMP := $(VENV)/.requirements.stamp
+WS_STAMP := ros_ws/install/.build.stamp
+# Files whose change needs a colcon run. Python modules are symlinked (--symlink-install),
+# so editing them needs none; setup.py, package.xml, interfaces and data files do.
+WS_INPUTS := $(shell find ros_ws/src -type f ! -path '*/__pycache__/*' \
+	\( ! -name '*.py' -o -name setup.py -o -path '*/launch/*' \))
+
+.PHONY: demo test build venv lint clean
+
+demo: build
+	$(RUN) haptic_launch demo
+
+test: build
+	$(RUN) $(VENV)/bin/python -m pytest
+
+build: $(WS_STAMP)
+
+venv: $(VENV_STAMP)
+
+$(VENV_STAMP): requirements.txt requirements-python.txt tools/make_venv.sh
+	tools/make_venv.sh $(PYTHON)
+	@touch $@
+
+$(WS_STAMP): $(VENV_STAMP) $(WS_INPUTS) tools/build_ws.sh tools/cmake/ros_wheels_include_fix.cmake
+	tools/build_ws.sh
+	@touch $@
+
+lint: venv
+	$(VENV)/bin/ruff check .
+
+clean:
+	rm -rf ros_ws/build ros_ws/install ros_ws/log

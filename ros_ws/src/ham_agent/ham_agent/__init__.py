@@ -1,0 +1,1 @@
+"""Haptic Attention Model agent."""

@@ -1,0 +1,1 @@
+"""Launcher, graphs and parameters of the haptic-glance stack."""

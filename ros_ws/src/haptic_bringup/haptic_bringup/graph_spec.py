@@ -1,0 +1,151 @@
+"""Graph files: which nodes to start, with which parameters, as separate processes.
+
+A graph file (YAML) is the one description of a node graph; the launcher (`haptic_launch`) and
+the apt-ROS launch files (`launch/*.launch.py`) both read it, so they cannot drift apart::
+
+    description: what this graph does
+    params: [pkg://haptic_bringup/config/common.yaml]   # given to every node, first
+    nodes:
+      - name: haptic_sim            # node name (remaps __node)
+        package: haptic_sim         # installed as <prefix>/lib/<package>/<executable>
+        executable: sim_node
+        params: [pkg://haptic_sim/config/sim.yaml]      # then these, later files win
+        parameters: {real_time_factor: 1.0}             # then these single overrides
+        on_exit: fail               # fail (default): the graph fails if it exits;
+                                    # shutdown: its clean exit ends the whole graph with 0
+      - name: driver
+        cmd: [python3, /path/to/driver.py]              # any command instead of package/exe
+
+Paths are `pkg://<package>/<path in its share dir>`, absolute, or relative to the graph file.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+ON_EXIT = ("fail", "shutdown")
+
+
+class GraphError(ValueError):
+    """A graph file is missing or malformed."""
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    """One node of a graph."""
+
+    name: str
+    package: str | None = None
+    executable: str | None = None
+    cmd: tuple[str, ...] = ()
+    params: tuple[Path, ...] = ()
+    parameters: dict[str, object] = field(default_factory=dict)
+    remappings: dict[str, str] = field(default_factory=dict)
+    env: dict[str, str] = field(default_factory=dict)
+    on_exit: str = "fail"
+
+
+@dataclass(frozen=True)
+class GraphSpec:
+    """A node graph loaded from a graph file."""
+
+    path: Path
+    description: str
+    nodes: tuple[NodeSpec, ...]
+
+
+def share_dir(package: str) -> Path:
+    """The installed share directory of `package` (ament index, from AMENT_PREFIX_PATH)."""
+    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
+        marker = Path(prefix) / "share" / "ament_index" / "resource_index" / "packages" / package
+        if prefix and marker.exists():
+            return Path(prefix) / "share" / package
+    raise GraphError(f"package '{package}' is not installed in any prefix on AMENT_PREFIX_PATH")
+
+
+def resolve_path(ref: str, base: Path) -> Path:
+    """Resolve `pkg://pkg/rel`, absolute or graph-relative paths; the file must exist."""
+    if ref.startswith("pkg://"):
+        package, _, rel = ref[len("pkg://") :].partition("/")
+        path = share_dir(package) / rel
+    else:
+        path = Path(os.path.expanduser(ref))
+        if not path.is_absolute():
+            path = base / path
+    if not path.is_file():
+        raise GraphError(f"file not found: {ref} (resolved to {path})")
+    return path
+
+
+def find_graph(name_or_path: str) -> Path:
+    """A graph by file path, or by name in haptic_bringup's installed `graphs/` directory."""
+    path = Path(name_or_path)
+    if path.suffix in (".yaml", ".yml") or path.exists():
+        if not path.is_file():
+            raise GraphError(f"graph file not found: {path}")
+        return path.resolve()
+    candidate = share_dir("haptic_bringup") / "graphs" / f"{name_or_path}.yaml"
+    if not candidate.is_file():
+        known = sorted(p.stem for p in candidate.parent.glob("*.yaml"))
+        raise GraphError(f"unknown graph '{name_or_path}'; installed graphs: {', '.join(known)}")
+    return candidate
+
+
+def _strings(value: object, what: str) -> list[str]:
+    if value is None:
+        return []
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise GraphError(f"{what} must be a list of strings, got {value!r}")
+    return value
+
+
+def load_graph(name_or_path: str) -> GraphSpec:
+    """Load and validate a graph file; every error names the file and the node."""
+    path = find_graph(name_or_path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise GraphError(f"{path}: not valid YAML: {exc}") from exc
+    if not isinstance(data, dict) or not isinstance(data.get("nodes"), list) or not data["nodes"]:
+        raise GraphError(f"{path}: needs a non-empty 'nodes' list")
+    base = path.parent
+    common = [resolve_path(p, base) for p in _strings(data.get("params"), f"{path}: params")]
+    nodes: list[NodeSpec] = []
+    for i, raw in enumerate(data["nodes"]):
+        where = f"{path}: nodes[{i}]"
+        if not isinstance(raw, dict) or not isinstance(raw.get("name"), str):
+            raise GraphError(f"{where}: each node needs a 'name'")
+        where = f"{path}: node '{raw['name']}'"
+        has_exe = "package" in raw or "executable" in raw
+        if has_exe == ("cmd" in raw):
+            raise GraphError(f"{where}: give either package+executable or cmd")
+        if has_exe and not (isinstance(raw.get("package"), str) and raw.get("executable")):
+            raise GraphError(f"{where}: needs both 'package' and 'executable'")
+        on_exit = raw.get("on_exit", "fail")
+        if on_exit not in ON_EXIT:
+            raise GraphError(f"{where}: on_exit must be one of {ON_EXIT}, got {on_exit!r}")
+        for key in ("parameters", "remappings", "env"):
+            if not isinstance(raw.get(key, {}), dict):
+                raise GraphError(f"{where}: '{key}' must be a mapping")
+        nodes.append(
+            NodeSpec(
+                name=raw["name"],
+                package=raw.get("package"),
+                executable=raw.get("executable"),
+                cmd=tuple(_strings(raw.get("cmd"), f"{where}: cmd")),
+                params=tuple(common)
+                + tuple(resolve_path(p, base) for p in _strings(raw.get("params"), where)),
+                parameters=dict(raw.get("parameters", {})),
+                remappings={str(k): str(v) for k, v in raw.get("remappings", {}).items()},
+                env={str(k): str(v) for k, v in raw.get("env", {}).items()},
+                on_exit=on_exit,
+            )
+        )
+    names = [n.name for n in nodes]
+    if len(set(names)) != len(names):
+        raise GraphError(f"{path}: node names must be unique, got {names}")
+    return GraphSpec(path=path, description=str(data.get("description", "")), nodes=tuple(nodes))

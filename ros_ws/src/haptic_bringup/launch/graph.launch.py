@@ -1,0 +1,46 @@
+"""Launch any haptic-glance graph file with apt ROS 2 (`ros2 launch haptic_bringup graph.launch.py
+graph:=demo`). It reads the same graphs/*.yaml as `haptic_launch`, so the two cannot drift."""
+
+from haptic_bringup.graph_spec import load_graph
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler
+from launch.event_handlers import OnProcessExit
+from launch.events import Shutdown
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+
+
+def _nodes(context):
+    graph = load_graph(LaunchConfiguration("graph").perform(context))
+    actions = []
+    for spec in graph.nodes:
+        if spec.cmd:
+            raise RuntimeError(f"node '{spec.name}': ros2 launch runs package nodes only")
+        node = Node(
+            package=spec.package,
+            executable=spec.executable,
+            name=spec.name,
+            parameters=[str(p) for p in spec.params]
+            + ([spec.parameters] if spec.parameters else []),
+            remappings=list(spec.remappings.items()),
+            additional_env=spec.env,
+            output="screen",
+            emulate_tty=True,
+        )
+        actions.append(node)
+        # fail: the whole graph goes down when it exits; shutdown: same, by design.
+        actions.append(
+            RegisterEventHandler(
+                OnProcessExit(target_action=node, on_exit=[EmitEvent(event=Shutdown())])
+            )
+        )
+    return actions
+
+
+def generate_launch_description() -> LaunchDescription:
+    return LaunchDescription(
+        [
+            DeclareLaunchArgument("graph", default_value="demo", description="graph name or path"),
+            OpaqueFunction(function=_nodes),
+        ]
+    )

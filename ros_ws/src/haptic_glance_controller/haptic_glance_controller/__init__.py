@@ -1,0 +1,1 @@
+"""Cartesian-impedance controller and haptic-glance state machine."""

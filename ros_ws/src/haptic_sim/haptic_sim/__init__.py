@@ -1,0 +1,1 @@
+"""MuJoCo simulator node of the haptic-glance stack."""

@@ -1,0 +1,21 @@
+"""Shared fixtures: `ros_graph` runs real nodes in their own ROS_DOMAIN_ID and cleans up."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from ros_harness import RosGraph
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture
+def ros_graph(tmp_path: Path) -> Iterator[RosGraph]:
+    """A fresh graph per test; every process it started is stopped even if the test fails."""
+    graph = RosGraph(tmp_path / "logs")
+    try:
+        yield graph
+    finally:
+        graph.close()

@@ -1,0 +1,157 @@
+"""Test harness: real ROS nodes in separate processes, one fresh ROS_DOMAIN_ID per graph.
+
+Why a lease file per domain id: pytest runs (and CI jobs) on one host must never see each
+other's nodes; an flock'ed file per id makes the choice exclusive across processes, and the
+kernel drops the lock if the test process dies.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import random
+import subprocess
+import time
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+
+import rclpy
+from haptic_bringup.processes import (
+    MAX_DOMAIN_ID,
+    resolve_executable,
+    ros_args,
+    spawn,
+    stop,
+    write_overrides,
+)
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+
+LOCK_DIR = Path(os.environ.get("HAPTIC_GLANCE_LOCK_DIR", "/tmp/haptic_glance_domains"))
+
+
+class DomainLease:
+    """An exclusive ROS_DOMAIN_ID (1..232) for this process until released."""
+
+    def __init__(self) -> None:
+        LOCK_DIR.mkdir(parents=True, exist_ok=True)
+        ids = list(range(1, MAX_DOMAIN_ID + 1))
+        random.Random(os.getpid() ^ time.monotonic_ns()).shuffle(ids)
+        for domain_id in ids:
+            fd = os.open(LOCK_DIR / f"{domain_id}.lock", os.O_CREAT | os.O_RDWR, 0o666)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                os.close(fd)
+                continue
+            self.domain_id, self._fd = domain_id, fd
+            return
+        raise RuntimeError("all ROS domain ids 1..232 are leased on this host")
+
+    def release(self) -> None:
+        os.close(self._fd)
+
+
+class RosGraph:
+    """Starts nodes as processes in one domain and gives the test its own node to talk to them."""
+
+    def __init__(self, log_dir: Path) -> None:
+        self._lease = DomainLease()
+        self.domain_id = self._lease.domain_id
+        self.log_dir = Path(log_dir)
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        self.procs: dict[str, subprocess.Popen] = {}
+        self.env = {
+            **os.environ,
+            "ROS_DOMAIN_ID": str(self.domain_id),
+            "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+            "PYTHONUNBUFFERED": "1",
+            "RCUTILS_COLORIZED_OUTPUT": "0",
+        }
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=self.domain_id)
+        self.node: Node = rclpy.create_node(
+            f"test_harness_{os.getpid()}", context=self.context
+        )
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    # -- processes -------------------------------------------------------------------------
+    def start(
+        self,
+        name: str,
+        package: str | None = None,
+        executable: str | None = None,
+        cmd: Sequence[str] = (),
+        params: Sequence[str | os.PathLike] = (),
+        parameters: Mapping[str, object] | None = None,
+        env: Mapping[str, str] | None = None,
+    ) -> subprocess.Popen:
+        """Start one node process (installed package/executable, or any `cmd`)."""
+        head = list(cmd) if cmd else [str(resolve_executable(package or "", executable or ""))]
+        files = list(params)
+        if parameters:
+            files.append(write_overrides(parameters, self.log_dir, name))
+        log = open(self.log_dir / f"{name}.log", "w")  # noqa: SIM115 - closed in close()
+        proc = spawn(head + ros_args(name, files), env={**self.env, **(env or {})}, stdout=log)
+        proc.log_file = log  # type: ignore[attr-defined]
+        self.procs[name] = proc
+        return proc
+
+    def log(self, name: str) -> str:
+        """What a node printed so far (for assertions and failure messages)."""
+        return (self.log_dir / f"{name}.log").read_text(errors="replace")
+
+    def stop(self, name: str) -> int | None:
+        """Stop one node (SIGINT first) and return its exit code."""
+        proc = self.procs[name]
+        stop([proc])
+        return proc.returncode
+
+    def close(self) -> None:
+        """Stop every node, always; then shut the test's own ROS context down."""
+        try:
+            stop(list(self.procs.values()), grace_s=3.0)
+            for proc in self.procs.values():
+                proc.log_file.close()  # type: ignore[attr-defined]
+        finally:
+            self.executor.shutdown()
+            self.node.destroy_node()
+            rclpy.try_shutdown(context=self.context)
+            self._lease.release()
+
+    # -- waiting and talking ---------------------------------------------------------------
+    def spin_until(self, predicate: Callable[[], bool], timeout: float, what: str) -> None:
+        """Spin the test node until `predicate()`; fail with `what` and the logs on timeout."""
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            for name, proc in self.procs.items():
+                if proc.poll() is not None:
+                    raise AssertionError(
+                        f"node '{name}' exited ({proc.returncode}) while waiting for {what}:\n"
+                        f"{self.log(name)[-3000:]}"
+                    )
+            if time.monotonic() > deadline:
+                logs = "\n".join(f"--- {n} ---\n{self.log(n)[-1500:]}" for n in self.procs)
+                raise AssertionError(f"timed out after {timeout} s waiting for {what}\n{logs}")
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def wait_for_nodes(self, names: Sequence[str], timeout: float = 20.0) -> None:
+        """Wait until every named node is discovered in this domain."""
+        def seen() -> bool:
+            return set(names) <= set(self.node.get_node_names())
+
+        self.spin_until(seen, timeout, f"nodes {list(names)}")
+
+    def client(self, srv_type: type, name: str, timeout: float = 20.0):
+        """A service client whose server is already available."""
+        client = self.node.create_client(srv_type, name)
+        self.spin_until(client.service_is_ready, timeout, f"service {name}")
+        return client
+
+    def call(self, client, request, timeout: float = 20.0):
+        """Call a service and spin until the response arrives (no spin_until_future_complete,
+        whose cost grows with every call on one executor)."""
+        future = client.call_async(request)
+        self.spin_until(future.done, timeout, f"response from {client.srv_name}")
+        return future.result()

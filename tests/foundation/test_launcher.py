@@ -132,7 +132,8 @@ def test_params_overrides_win_over_params_files(tmp_path):
     graph = write_graph(
         tmp_path,
         "  - {name: graph_monitor, package: haptic_bringup, executable: graph_monitor,\n"
-        "     params: [pkg://haptic_bringup/config/graph_monitor.yaml],\n"
+        "     params: [pkg://haptic_bringup/config/common.yaml,\n"
+        "              pkg://haptic_bringup/config/graph_monitor.yaml],\n"
         "     parameters: {duration: 1.5, settle_time: 0.5}, on_exit: shutdown}\n",
     )
     start = time.monotonic()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 import pytest
 from haptic_sim.glance_probe import glance
@@ -49,7 +50,7 @@ def test_torques_respect_limits(sim: HapticSimulator) -> None:
         sim.step(10)
         _, _, tau = sim.joint_state()
         assert np.all(np.abs(tau) <= sim.tau_max + 1e-9)
-    assert np.abs(tau).max() == pytest.approx(sim.tau_max[np.argmax(np.abs(tau) / sim.tau_max)])
+    assert np.isclose(np.abs(tau), sim.tau_max).any(), "some drive should be saturated"
 
 
 @pytest.mark.parametrize("q, k, d", [
@@ -164,3 +165,20 @@ def test_info_and_time(sim: HapticSimulator) -> None:
     q, qd, tau = sim.joint_state()
     assert q.shape == qd.shape == tau.shape == (7,)
     assert sim.tactile_image().dtype == np.float32
+
+
+def test_native_impedance_matches_the_reference_law(sim: HapticSimulator) -> None:
+    """The in-MuJoCo actuators apply exactly tau = K (q_cmd - q) - D qdot + g(q), clamped."""
+    from haptic_sim.impedance import impedance_torque
+
+    target = sim.home + np.array([0.05, -0.04, 0.03, 0.02, -0.05, 0.04, 0.1])
+    k, d = np.array([250.0, 280, 140, 120, 50, 30, 15]), np.array([15.0, 18, 8, 7, 3, 2, 1])
+    sim.set_command(target, stiffness=k, damping=d)
+    sim.step(37)
+    m, data = sim.model, sim.data
+    q, qd, _ = sim.joint_state()
+    mujoco.mj_forward(m, data)  # evaluate the actuators at the current state
+    expected = impedance_torque(target, q, qd, k, d, data.qfrc_gravcomp[:7], sim.q_min,
+                                sim.q_max, sim.tau_max)
+    got = data.qfrc_actuator[:7]
+    np.testing.assert_allclose(got, expected, rtol=1e-9, atol=1e-9)

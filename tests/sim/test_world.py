@@ -59,8 +59,11 @@ def test_joint_limits_masses_and_torque_limits(model: mujoco.MjModel,
     masses = [model.body(f"lwr_link_{i}").mass[0] for i in range(1, 8)]
     np.testing.assert_allclose(masses, CAD_MASSES)
     assert model.body("lwr_base").mass[0] == pytest.approx(1.21)
-    ctrl = model.actuator_ctrlrange[[model.actuator(n).id for n in config.actuator_names()], 1]
-    np.testing.assert_allclose(ctrl, [176, 176, 100, 100, 100, 38, 38])
+    jids = [model.joint(n).id for n in names]
+    np.testing.assert_allclose(model.jnt_actfrcrange[jids, 1], [176, 176, 100, 100, 100, 38, 38])
+    # The impedance actuators take joint targets: their ctrl range is the joint range.
+    act = [model.actuator(n).id for n in config.actuator_names()]
+    np.testing.assert_allclose(model.actuator_ctrlrange[act], model.jnt_range[jids])
 
 
 def test_collision_filter_robot_never_self_collides(model: mujoco.MjModel) -> None:

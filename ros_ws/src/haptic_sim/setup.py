@@ -22,6 +22,7 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
+            "sim_node = haptic_sim.sim_node:main",
             "haptic_sim_render = haptic_sim.render:main",
         ],
     },

@@ -13,6 +13,12 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
+# Services every rclpy node offers; listing them for each node would bury the real ones.
+_NODE_INFRA_SERVICES = frozenset({
+    "describe_parameters", "get_parameters", "get_parameter_types", "list_parameters",
+    "set_parameters", "set_parameters_atomically", "get_type_description",
+})
+
 
 class GraphMonitor(Node):
     """Prints the graph it can see; everything in it is plain rclpy graph introspection."""
@@ -58,9 +64,7 @@ class GraphMonitor(Node):
         services = [
             (name, types)
             for name, types in self.get_service_names_and_types()
-            if not name.startswith(me + "/")
-            and not name.rsplit("/", 1)[-1].endswith(("_parameters", "_parameter_types"))
-            and "/describe_parameters" not in name
+            if name.rsplit("/", 1)[-1] not in _NODE_INFRA_SERVICES
         ]
         lines.append(f"services ({len(services)}):")
         lines += [f"  {name} [{', '.join(types)}]" for name, types in sorted(services)]

@@ -57,16 +57,17 @@ def ros_args(
     return args if len(args) > 1 else []
 
 
-def write_overrides(parameters: Mapping[str, object], directory: Path, stem: str) -> Path:
+def write_overrides(parameters: Mapping[str, object], directory: Path, node_name: str) -> Path:
     """Write single parameter overrides as a params file, to pass after all the others.
 
-    Why a file and not `-p`: rcl gives `--params-file` values precedence over `-p` ones, so
-    an override given with `-p` would silently lose against the node's own params file.
+    Why a file, keyed by the node's name: rcl gives `--params-file` values precedence over `-p`
+    ones, and a node-name key precedence over a `/**` one, so an override given with `-p` or
+    under `/**` would silently lose against the node's own params file.
     """
     import yaml
 
-    path = Path(directory) / f"{stem}.overrides.yaml"
-    path.write_text(yaml.safe_dump({"/**": {"ros__parameters": dict(parameters)}}))
+    path = Path(directory) / f"{node_name}.overrides.yaml"
+    path.write_text(yaml.safe_dump({node_name: {"ros__parameters": dict(parameters)}}))
     return path
 
 

@@ -11,6 +11,7 @@ robot:
   ft_site: ft_site
   ft_body: ft_sensor
   pad_body: myrmex
+  base_body: lwr_base                   # gravity compensation for everything below it
   # Home pose: elbow up, pad face down 0.25 m above the table between the zones (x = 0.5 m),
   # sensor axes aligned with the zone frames (sensor x = world -y).
   home: [0.0, -0.57022, 0.0, 1.7554, 0.0, -0.81597, -1.5708]
@@ -104,9 +105,13 @@ tactile:
   rows: 16
   cols: 16
   pitch: 0.005                          # 80 x 80 mm sensing area
-  # The MuJoCo plate is supersample x finer (48 x 48 vertices) and block-averaged to 16 x 16,
-  # so a thin edge gives a continuous line instead of aliased dots.
-  supersample: 3
+  # The MuJoCo plate is supersample x finer (64 x 64 vertices, 1.25 mm apart) and reduced to
+  # 16 x 16, so a thin edge gives a continuous line instead of aliased dots. The sensor samples
+  # penetration at vertices: a 90 deg edge pressed 0.6 mm into the tilted pad indents a wedge
+  # only ~1.3 mm wide, which at 3x (1.67 mm) fell between two vertex rows in 1 of 12 presses
+  # (contact, zero image); at 4x none of 12 did. Cost: ~130 us per evaluation, done only when the
+  # node publishes (every 4 ms), not every 1 ms step.
+  supersample: 4
   # Each taxel reports the peak indentation of the pad over its 5 x 5 mm cell (block max): a
   # line contact then reads as deep as a face pressed equally hard, and glances on edges, ridges
   # and faces all trigger at a few N ("mean" would dilute a 2 mm wide line by ~3x).
@@ -119,7 +124,8 @@ impedance:
   # KUKA-FRI-like joint impedance; held a pose to 0.09 mm, ~700 N/m Cartesian stiffness at the pad.
   stiffness: [300.0, 300.0, 150.0, 150.0, 60.0, 40.0, 20.0]     # N m / rad
   damping: [20.0, 20.0, 10.0, 10.0, 4.0, 3.0, 1.5]             # N m s / rad
-  # Upper bounds accepted by set_command: keep the explicit 1 kHz law stable (like FRI limits).
+  # Runs inside mj_step as affine actuators + actuator-routed gravity compensation (world.py).
+  # Upper bounds accepted by set_command: keep the 1 kHz law stable (like FRI's limits).
   max_stiffness: [5000.0, 5000.0, 5000.0, 5000.0, 2000.0, 2000.0, 2000.0]
   max_damping: [100.0, 100.0, 50.0, 50.0, 10.0, 10.0, 5.0]
 

@@ -171,7 +171,9 @@
                               size="0.0315 0.008" pos="0 0 0.008"/>
 
                         <!-- Myrmex: 96x96 mm housing (back plate + 8 mm rim), 80x80 mm soft pad
-                             whose face protrudes 1 mm beyond the rim. Contact on the rim or
+                             whose face protrudes 3 mm beyond the rim (more than the foam gives at the
+                             glance forces, so an edge longer than the pad is not carried by the rim).
+                             Contact on the rim or
                              back plate is felt by the F/T sensor, never by the taxels. -->
                         <body name="myrmex" pos="0 0 0.016">
                           <inertial pos="0 0 0.008" mass="0.30" diaginertia="2.4e-4 2.4e-4 4.6e-4"/>
@@ -179,16 +181,16 @@
                                 size="0.048 0.048 0.006" pos="0 0 0.006"
                                 material="myrmex_housing" group="2"/>
                           <geom name="myrmex_rim_px" class="ee_collision" type="box"
-                                size="0.004 0.048 0.0025" pos="0.044 0 0.0145"
+                                size="0.004 0.048 0.0015" pos="0.044 0 0.0135"
                                 material="myrmex_housing" group="2"/>
                           <geom name="myrmex_rim_nx" class="ee_collision" type="box"
-                                size="0.004 0.048 0.0025" pos="-0.044 0 0.0145"
+                                size="0.004 0.048 0.0015" pos="-0.044 0 0.0135"
                                 material="myrmex_housing" group="2"/>
                           <geom name="myrmex_rim_py" class="ee_collision" type="box"
-                                size="0.040 0.004 0.0025" pos="0 0.044 0.0145"
+                                size="0.040 0.004 0.0015" pos="0 0.044 0.0135"
                                 material="myrmex_housing" group="2"/>
                           <geom name="myrmex_rim_ny" class="ee_collision" type="box"
-                                size="0.040 0.004 0.0025" pos="0 -0.044 0.0145"
+                                size="0.040 0.004 0.0015" pos="0 -0.044 0.0135"
                                 material="myrmex_housing" group="2"/>
                           <geom name="myrmex_pad" class="myrmex_pad" size="0.040 0.040 0.003"
                                 pos="0 0 0.015"/>

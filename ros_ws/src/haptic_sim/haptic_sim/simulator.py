@@ -1,10 +1,13 @@
 """HapticSimulator: owns the MuJoCo model/data of the haptic-glance world and steps it.
 
-One physics step is one tick of the robot's 1 kHz joint-impedance loop: ``mj_step1`` computes the
-state-dependent terms (including qfrc_bias), the impedance law turns the last command into motor
-torques, ``mj_step2`` integrates. Between commands the robot holds the last target, as the KUKA
-does when FRI packets stop.
+One physics step is one tick of the robot's 1 kHz joint-impedance loop, which runs inside
+MuJoCo: affine actuators give K (q_cmd - q) - D qdot and actuator-routed gravity compensation
+adds g(q) (see world._add_joint_impedance), so a whole control period is one
+``mj_step(nstep=n)`` call. Between commands the robot holds the last target, as the KUKA does
+when FRI packets stop.
 
+Sensors (F/T, tactile) are evaluated only in the last step of each ``step(n)`` call: nobody can
+read the ones in between, and the 48x48 tactile plate is most of the cost of a contact step.
 Timing of readings: joint_state() and sensor_pose() are the current state; wrench() and
 tactile_image() are sampled during the last step, i.e. one step (1 ms) old, like a sampled sensor.
 
@@ -26,6 +29,8 @@ import numpy as np
 from .impedance import JointImpedance
 from .tactile import TactileArray
 from .world import WorldConfig, build_model
+
+_SENSOR_OFF = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
 
 
 class HapticSimulator:
@@ -50,7 +55,7 @@ class HapticSimulator:
         self._a_sl = _as_slice(self._act)
         self.q_min = m.jnt_range[jids, 0].copy()
         self.q_max = m.jnt_range[jids, 1].copy()
-        self.tau_max = m.actuator_ctrlrange[self._act, 1].copy()
+        self.tau_max = m.jnt_actfrcrange[jids, 1].copy()
 
         robot = cfg.robot
         self.home = np.asarray(robot["home"], dtype=float)
@@ -79,6 +84,7 @@ class HapticSimulator:
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[self._q_sl] = self.home
         self.impedance.set_command(self.home, self._k0, self._d0)
+        self._apply_command()
         self._rng = np.random.default_rng(self.seed)
         self._tau[:] = 0.0
         self._apply_placements()
@@ -93,6 +99,15 @@ class HapticSimulator:
         previous command. Targets beyond the joint limits are clamped to them.
         """
         self.impedance.set_command(q_target, stiffness, damping)
+        self._apply_command()
+
+    def _apply_command(self) -> None:
+        """Write the command into the native impedance actuators (gains are model fields)."""
+        m, imp, a = self.model, self.impedance, self._act
+        m.actuator_gainprm[a, 0] = imp.stiffness
+        m.actuator_biasprm[a, 1] = -imp.stiffness
+        m.actuator_biasprm[a, 2] = -imp.damping
+        self.data.ctrl[self._a_sl] = np.clip(imp.q_cmd, self.q_min, self.q_max)
 
     def command(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The command in force: (q_target, stiffness, damping)."""
@@ -101,15 +116,18 @@ class HapticSimulator:
 
     def step(self, n: int = 1) -> None:
         """Advance n physics steps, applying the impedance law at every step."""
-        m, d, imp = self.model, self.data, self.impedance
-        qs, vs, a_sl = self._q_sl, self._v_sl, self._a_sl
-        for _ in range(int(n)):
-            mujoco.mj_step1(m, d)
-            tau = imp.torque(d.qpos[qs], d.qvel[vs], d.qfrc_bias[vs])
-            d.ctrl[a_sl] = tau
-            mujoco.mj_step2(m, d)
-        if n:
-            self._tau[:] = d.actuator_force[a_sl]
+        n = int(n)
+        if n <= 0:
+            return
+        m, d = self.model, self.data
+        if n > 1:
+            m.opt.disableflags |= _SENSOR_OFF
+            try:
+                mujoco.mj_step(m, d, nstep=n - 1)
+            finally:
+                m.opt.disableflags &= ~_SENSOR_OFF
+        mujoco.mj_step(m, d)
+        self._tau[:] = d.qfrc_actuator[self._v_sl]
 
     # ------------------------------------------------------------------ readings
     @property
@@ -122,7 +140,8 @@ class HapticSimulator:
         return float(self.model.opt.timestep)
 
     def joint_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(q rad, qdot rad/s, tau N m): tau is the drive torque applied in the last step."""
+        """(q rad, qdot rad/s, tau N m): tau is the joint torque (impedance law + gravity
+        compensation) applied in the last step, what the KUKA reports as commanded torque."""
         d = self.data
         return d.qpos[self._q_sl].copy(), d.qvel[self._v_sl].copy(), self._tau.copy()
 

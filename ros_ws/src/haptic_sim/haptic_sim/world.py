@@ -274,10 +274,44 @@ def _add_tactile(spec: mujoco.MjSpec, cfg: WorldConfig) -> None:
                     reftype=mujoco.mjtObj.mjOBJ_GEOM, refname=TACTILE_GEOM)
 
 
+def _add_joint_impedance(spec: mujoco.MjSpec, cfg: WorldConfig) -> None:
+    """Make the robot's 1 kHz joint-impedance loop native MuJoCo actuators.
+
+    Why: evaluating tau = K (q_cmd - q) - D qdot + g(q) in Python every 1 ms step doubled the
+    cost of a free-motion step; as affine actuators (force = K ctrl - K q - D qdot) with
+    actuator-routed gravity compensation, the same law runs inside mj_step, and a whole control
+    period is one `mj_step(nstep=n)` call. ctrl = q_cmd is clamped to the joint range; the total
+    joint torque (law + gravity compensation) to the drive's torque limit. The command-time
+    gains are written into actuator_gainprm/biasprm (see HapticSimulator.set_command).
+    """
+    imp = cfg.impedance
+    joints = cfg.joint_names()
+    for i, name in enumerate(cfg.actuator_names()):
+        act, joint = spec.actuator(name), spec.joint(joints[i])
+        tau_max = float(act.ctrlrange[1])
+        k, d = float(imp["stiffness"][i]), float(imp["damping"][i])
+        act.gaintype = mujoco.mjtGain.mjGAIN_FIXED
+        act.gainprm[0] = k
+        act.biastype = mujoco.mjtBias.mjBIAS_AFFINE
+        act.biasprm[0], act.biasprm[1], act.biasprm[2] = 0.0, -k, -d
+        act.ctrllimited = 1
+        act.ctrlrange = joint.range.copy()
+        joint.actgravcomp = 1
+        joint.actfrclimited = 1
+        joint.actfrcrange = [-tau_max, tau_max]
+    robot_root = spec.body(cfg.robot["base_body"])
+    stack = [robot_root]
+    while stack:
+        body = stack.pop()
+        body.gravcomp = 1.0
+        stack.extend(body.bodies)
+
+
 def build_spec(cfg: WorldConfig) -> mujoco.MjSpec:
     """MjSpec of the full world: robot description + scene + objects + tactile sensor."""
     spec = mujoco.MjSpec.from_file(str(cfg.description_file()))
     spec.modelname = "haptic_glance_world"
+    _add_joint_impedance(spec, cfg)
     _add_options(spec, cfg.raw["physics"])
     _add_scene(spec, cfg)
     _add_tactile(spec, cfg)

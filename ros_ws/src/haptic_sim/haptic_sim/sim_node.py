@@ -1,0 +1,294 @@
+"""`sim_node`: the MuJoCo world as a ROS 2 node, standing where the robot and sensor drivers stand.
+
+Publishes what the real drivers publish (`/clock`, `joint_states`, `ft_sensor/wrench`,
+`tactile/image`) and takes what the KUKA takes in joint-impedance mode
+(`joint_impedance_command`). Sim-only services live under `sim/` so nothing above depends on
+them in normal operation.
+
+Threads: the main thread owns the simulator and steps it; a single-threaded executor spins in a
+background thread and hands commands and service requests over through a queue, so the
+physics loop never pays for an idle `spin_once` and callbacks never race a step.
+"""
+
+from __future__ import annotations
+
+import math
+import queue
+import sys
+import threading
+import traceback
+from collections.abc import Callable
+from concurrent.futures import Future
+from typing import Any
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import PoseStamped, WrenchStamped
+from haptic_msgs.msg import JointImpedanceCommand
+from haptic_msgs.srv import GetSimInfo, PlaceObject, ResetSim
+from rclpy._rclpy_pybind11 import RCLError
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from .messages import image_to_msg, pose_to_msg, stamp, wrench_to_msg
+from .pacing import Pacer
+from .simulator import HapticSimulator
+
+SERVICE_TIMEOUT_S = 5.0
+
+
+class SimNode(Node):
+    """Thin ROS shell around HapticSimulator."""
+
+    def __init__(self) -> None:
+        super().__init__("haptic_sim")
+        p = {name: self.declare_parameter(name, default).value for name, default in (
+            ("world_file", ""), ("seed", 0), ("real_time_factor", 0.0), ("lockstep", False),
+            ("state_rate", 250.0), ("tactile_rate", 250.0), ("lockstep_republish_period", 0.2),
+            ("world_frame", "world"), ("ft_frame", "ft_sensor"),
+            ("tactile_frame", "myrmex_sensor"),
+        )}
+        self.sim = HapticSimulator(p["world_file"] or None, seed=int(p["seed"]))
+        dt = self.sim.timestep
+        self.steps_per_cycle = _ratio(1.0 / float(p["state_rate"]), dt, "state_rate period")
+        tactile_steps = _ratio(1.0 / float(p["tactile_rate"]), dt, "tactile_rate period")
+        self.tactile_every = _ratio(tactile_steps, self.steps_per_cycle, "tactile/state rates")
+        self.lockstep = bool(p["lockstep"])
+        self.republish_period = float(p["lockstep_republish_period"])
+        self.pacer = Pacer(float(p["real_time_factor"]))
+        self.frames = {k: str(p[k]) for k in ("world_frame", "ft_frame", "tactile_frame")}
+        self.description = str(self.sim.config.description_file())
+        self.rejected_commands = 0
+
+        self._actions: queue.SimpleQueue[tuple[Callable[[], Any], Future | None]] = (
+            queue.SimpleQueue()
+        )
+        sensor_qos = qos_profile_sensor_data
+        self.pub_clock = self.create_publisher(
+            Clock, "/clock", QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
+        self.pub_joints = self.create_publisher(JointState, "joint_states", sensor_qos)
+        self.pub_wrench = self.create_publisher(WrenchStamped, "ft_sensor/wrench", sensor_qos)
+        self.pub_tactile = self.create_publisher(
+            type(image_to_msg(np.zeros((1, 1)), "", 0.0)), "tactile/image", sensor_qos)
+        self.create_subscription(JointImpedanceCommand, "joint_impedance_command",
+                                 self._on_command, 10)
+        self.create_service(PlaceObject, "sim/place_object", self._on_place)
+        self.create_service(ResetSim, "sim/reset", self._on_reset)
+        self.create_service(GetSimInfo, "sim/info", self._on_info)
+        self._joint_msg = JointState(name=list(self.sim.joint_names))
+        self.get_logger().info(
+            f"world {self.description}: {len(self.sim.config.objects)} objects, zones "
+            f"{sorted(self.sim.config.zones)}; dt {dt * 1e3:g} ms, state every "
+            f"{self.steps_per_cycle} steps, tactile every {self.tactile_every} cycles, "
+            f"rtf {self.pacer.rtf or 'max'}, lockstep {self.lockstep}"
+        )
+
+    # ------------------------------------------------------------------ executor thread side
+    def _submit(self, fn: Callable[[], Any], wait: bool) -> Any:
+        fut: Future | None = Future() if wait else None
+        self._actions.put((fn, fut))
+        return fut.result(timeout=SERVICE_TIMEOUT_S) if fut else None
+
+    def _on_command(self, msg: JointImpedanceCommand) -> None:
+        self._submit(lambda: self._apply_command(msg), wait=False)
+
+    def _on_place(self, req: PlaceObject.Request, res: PlaceObject.Response):
+        def place() -> str:
+            self.sim.place_object(req.object or None, req.zone, req.dx, req.dy, req.dyaw)
+            what = req.object or "nothing"
+            return f"placed {what} in {req.zone} (dx={req.dx:g}, dy={req.dy:g}, dyaw={req.dyaw:g})"
+
+        return self._answer(place, res)
+
+    def _on_reset(self, req: ResetSim.Request, res: ResetSim.Response):
+        def reset() -> str:
+            if req.clear_objects:
+                for zone in list(self.sim.placements()):
+                    self.sim.place_object(None, zone)
+            self.sim.reset()
+            return "reset to home" + (", objects cleared" if req.clear_objects else "")
+
+        return self._answer(reset, res)
+
+    def _answer(self, fn: Callable[[], str], res):
+        try:
+            res.message = self._submit(fn, wait=True)
+            res.success = True
+        except ValueError as exc:
+            res.success, res.message = False, str(exc)
+        except TimeoutError:
+            res.success, res.message = False, "simulator loop did not answer in time"
+        if res.success:
+            self.get_logger().info(res.message)
+        else:
+            self.get_logger().warning(res.message)
+        return res
+
+    def _on_info(self, _req: GetSimInfo.Request, res: GetSimInfo.Response):
+        def info() -> GetSimInfo.Response:
+            cfg, placed = self.sim.config, self.sim.placements()
+            res.objects = sorted(cfg.objects)
+            res.zones = sorted(cfg.zones)
+            for name in res.zones:
+                zone = cfg.zones[name]
+                frame = PoseStamped()
+                frame.header.frame_id = self.frames["world_frame"]
+                frame.pose = pose_to_msg(
+                    zone.origin, (math.cos(zone.yaw / 2), 0.0, 0.0, math.sin(zone.yaw / 2)))
+                res.zone_frames.append(frame)
+                res.zone_half_widths.append(float(zone.half_width))
+                res.placed.append(placed.get(name, {}).get("object", ""))
+            res.joint_names = list(self.sim.joint_names)
+            res.timestep = self.sim.timestep
+            res.real_time_factor = self.pacer.rtf
+            res.lockstep = self.lockstep
+            res.description = self.description
+            return res
+
+        return self._submit(info, wait=True)
+
+    # ------------------------------------------------------------------ physics thread side
+    def _apply_command(self, msg: JointImpedanceCommand) -> bool:
+        """Apply a command in the physics thread; a bad one is refused and the last one held."""
+        try:
+            order = self._joint_order(list(msg.name))
+
+            def field(values, what: str) -> np.ndarray | None:
+                if len(values) == 0:
+                    return None
+                if len(values) != len(order):
+                    raise ValueError(f"{what} has {len(values)} entries, expected {len(order)}")
+                return np.asarray(values, dtype=float)[order]
+
+            q = field(msg.position, "position")
+            if q is None:
+                raise ValueError("position is empty")
+            self.sim.set_command(q, field(msg.stiffness, "stiffness"),
+                                 field(msg.damping, "damping"))
+            if len(msg.torque) and np.any(np.asarray(msg.torque) != 0.0):
+                raise ValueError("feed-forward torque is not supported by the simulated robot")
+            return True
+        except ValueError as exc:
+            self.rejected_commands += 1
+            self.get_logger().error(f"rejected joint command (holding the last one): {exc}",
+                                    throttle_duration_sec=1.0)
+            return False
+
+    def _joint_order(self, names: list[str]) -> np.ndarray:
+        if not names:
+            return np.arange(len(self.sim.joint_names))
+        if sorted(names) != sorted(self.sim.joint_names):
+            raise ValueError(f"joint names {names} do not match {self.sim.joint_names}")
+        return np.array([names.index(n) for n in self.sim.joint_names])
+
+    def _run_action(self, fn: Callable[[], Any], fut: Future | None) -> Any:
+        try:
+            result = fn()
+        except Exception as exc:
+            if fut is None:
+                raise
+            fut.set_exception(exc)
+            return None
+        if fut is not None:
+            fut.set_result(result)
+        return result
+
+    def publish_state(self, with_tactile: bool) -> None:
+        sim, t = self.sim, self.sim.time
+        ts = stamp(t)
+        self.pub_clock.publish(Clock(clock=ts))
+        q, qd, tau = sim.joint_state()
+        js = self._joint_msg
+        js.header.stamp = ts
+        js.position, js.velocity, js.effort = q.tolist(), qd.tolist(), tau.tolist()
+        self.pub_joints.publish(js)
+        force, torque = sim.wrench()
+        w = WrenchStamped(wrench=wrench_to_msg(force, torque))
+        w.header.stamp, w.header.frame_id = ts, self.frames["ft_frame"]
+        self.pub_wrench.publish(w)
+        if with_tactile:
+            self.pub_tactile.publish(
+                image_to_msg(sim.tactile_image(), self.frames["tactile_frame"], t))
+
+    def run(self) -> None:
+        """The physics loop (main thread) until rclpy shuts down."""
+        cycle = 0
+        self.publish_state(with_tactile=True)
+        while rclpy.ok():
+            if self.lockstep:
+                try:
+                    fn, fut = self._actions.get(timeout=self.republish_period)
+                except queue.Empty:
+                    self.publish_state(with_tactile=True)  # same stamps: nothing advanced
+                    continue
+                applied = self._run_action(fn, fut)
+                if fut is not None or not applied:  # a service call or a refused command
+                    continue
+            else:
+                while True:
+                    try:
+                        self._run_action(*self._actions.get_nowait())
+                    except queue.Empty:
+                        break
+            self.sim.step(self.steps_per_cycle)
+            cycle += 1
+            self.publish_state(with_tactile=cycle % self.tactile_every == 0)
+            self.pacer.wait(self.sim.time)
+
+
+def _ratio(a: float, b: float, what: str) -> int:
+    """a / b as a positive integer, or a ValueError naming the parameters."""
+    n = round(a / b)
+    if n < 1 or abs(n * b - a) > 1e-6 * max(a, b):
+        raise ValueError(f"{what}: {a:g} is not a positive integer multiple of {b:g}")
+    return int(n)
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=args)
+    try:
+        node = SimNode()
+    except ValueError as exc:
+        print(f"sim_node: error: {exc}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    spinner = threading.Thread(target=_spin, args=(executor,), name="ros-executor")
+    spinner.start()
+    try:
+        node.run()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except RCLError:
+        if rclpy.ok():  # a publish racing the SIGINT/SIGTERM shutdown is a clean stop
+            raise
+    finally:
+        rclpy.try_shutdown()  # wakes the executor thread; join it before tearing down
+        spinner.join(timeout=5.0)
+        executor.shutdown()
+        node.destroy_node()
+    return 1 if _spin_failed else 0
+
+
+def _spin(executor: SingleThreadedExecutor) -> None:
+    """Spin until shutdown; a crashing callback takes the whole node down, never half of it."""
+    global _spin_failed
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception:
+        _spin_failed = True
+        traceback.print_exc()
+        rclpy.try_shutdown()
+
+
+_spin_failed = False
+
+
+if __name__ == "__main__":
+    sys.exit(main())

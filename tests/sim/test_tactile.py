@@ -107,3 +107,14 @@ def test_shifted_cuboid_shows_taxel_orientation(glances: dict[str, GlanceResult]
     rows, cols = np.nonzero(img > 0.1 * img.max())
     assert cols.min() >= 8 and rows.min() >= 8
     assert img[15, 15] > 0 and img[0, 0] == 0
+
+
+def test_fast_image_path_equals_depth_then_normalise() -> None:
+    from haptic_sim.simulator import HapticSimulator
+    from haptic_sim.tactile import normalise
+
+    sim = HapticSimulator()
+    tactile = sim.tactile
+    data = np.random.default_rng(3).random(sim.model.nsensordata) * 0.003
+    expected = normalise(tactile.depth(data), tactile.full_scale_depth)
+    np.testing.assert_array_equal(tactile.image(data), expected)

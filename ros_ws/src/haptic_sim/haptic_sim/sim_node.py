@@ -31,9 +31,9 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import Image, JointState
 
-from .messages import image_to_msg, pose_to_msg, stamp, wrench_to_msg
+from .messages import image_to_msg, pose_to_msg, stamp
 from .pacing import Pacer
 from .simulator import HapticSimulator
 
@@ -71,14 +71,17 @@ class SimNode(Node):
             Clock, "/clock", QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
         self.pub_joints = self.create_publisher(JointState, "joint_states", sensor_qos)
         self.pub_wrench = self.create_publisher(WrenchStamped, "ft_sensor/wrench", sensor_qos)
-        self.pub_tactile = self.create_publisher(
-            type(image_to_msg(np.zeros((1, 1)), "", 0.0)), "tactile/image", sensor_qos)
+        self.pub_tactile = self.create_publisher(Image, "tactile/image", sensor_qos)
         self.create_subscription(JointImpedanceCommand, "joint_impedance_command",
                                  self._on_command, 10)
         self.create_service(PlaceObject, "sim/place_object", self._on_place)
         self.create_service(ResetSim, "sim/reset", self._on_reset)
         self.create_service(GetSimInfo, "sim/info", self._on_info)
         self._joint_msg = JointState(name=list(self.sim.joint_names))
+        self._clock_msg = Clock()
+        self._wrench_msg = WrenchStamped()
+        self._wrench_msg.header.frame_id = self.frames["ft_frame"]
+        self._image_msg = image_to_msg(self.sim.tactile_image(), self.frames["tactile_frame"], 0.0)
         self.get_logger().info(
             f"world {self.description}: {len(self.sim.config.objects)} objects, zones "
             f"{sorted(self.sim.config.zones)}; dt {dt * 1e3:g} ms, state every "
@@ -197,21 +200,27 @@ class SimNode(Node):
         return result
 
     def publish_state(self, with_tactile: bool) -> None:
+        """Publish the sensor state; messages are reused (construction dominated the cost)."""
         sim, t = self.sim, self.sim.time
         ts = stamp(t)
-        self.pub_clock.publish(Clock(clock=ts))
+        self._clock_msg.clock = ts
+        self.pub_clock.publish(self._clock_msg)
         q, qd, tau = sim.joint_state()
         js = self._joint_msg
         js.header.stamp = ts
         js.position, js.velocity, js.effort = q.tolist(), qd.tolist(), tau.tolist()
         self.pub_joints.publish(js)
         force, torque = sim.wrench()
-        w = WrenchStamped(wrench=wrench_to_msg(force, torque))
-        w.header.stamp, w.header.frame_id = ts, self.frames["ft_frame"]
+        w = self._wrench_msg
+        w.header.stamp = ts
+        w.wrench.force.x, w.wrench.force.y, w.wrench.force.z = force.tolist()
+        w.wrench.torque.x, w.wrench.torque.y, w.wrench.torque.z = torque.tolist()
         self.pub_wrench.publish(w)
         if with_tactile:
-            self.pub_tactile.publish(
-                image_to_msg(sim.tactile_image(), self.frames["tactile_frame"], t))
+            img = self._image_msg
+            img.header.stamp = ts
+            img.data = sim.tactile_image().tobytes()
+            self.pub_tactile.publish(img)
 
     def run(self) -> None:
         """The physics loop (main thread) until rclpy shuts down."""

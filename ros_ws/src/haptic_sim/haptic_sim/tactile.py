@@ -85,6 +85,12 @@ class TactileArray:
         self.xy = self.vertices_in_site(model, site)[:, :2]
         self.order = raster_order(self.xy, rows, cols, pitch, supersample)
         self._sel = self.adr + self.order  # sensordata index of each fine cell, raster order
+        # The same indices grouped by taxel (rows*cols, ss*ss): one gather and one contiguous
+        # reduction per image, ~5x faster than reshape-and-reduce over strided axes.
+        ss = supersample
+        self._sel_blocks = np.ascontiguousarray(
+            self._sel.reshape(rows, ss, cols, ss).transpose(0, 2, 1, 3).reshape(rows * cols, -1))
+        self._reduce = np.max if reduction == "max" else np.mean
 
     @classmethod
     def from_config(cls, model: mujoco.MjModel, site: str, tactile: dict) -> TactileArray:
@@ -119,5 +125,7 @@ class TactileArray:
         return block_reduce(self.fine_depth(sensordata), self.supersample, self.reduction)
 
     def image(self, sensordata: np.ndarray) -> np.ndarray:
-        """Normalised pressure image, float32 (rows, cols) in [0, 1]."""
-        return normalise(self.depth(sensordata), self.full_scale_depth)
+        """Normalised pressure image, float32 (rows, cols) in [0, 1] (same as normalising
+        depth(), on the hot path of every published image)."""
+        taxel = self._reduce(sensordata[self._sel_blocks], axis=1)
+        return normalise(taxel, self.full_scale_depth).reshape(self.rows, self.cols)

@@ -12,7 +12,7 @@ WS_STAMP := ros_ws/install/.build.stamp
 WS_INPUTS := $(shell find ros_ws/src -type f ! -path '*/__pycache__/*' \
 	\( ! -name '*.py' -o -name setup.py -o -path '*/launch/*' \))
 
-.PHONY: demo test build venv lint clean
+.PHONY: demo test build venv lint render clean
 
 demo: build
 	$(RUN) haptic_launch demo
@@ -31,6 +31,10 @@ $(VENV_STAMP): requirements.txt requirements-python.txt tools/make_venv.sh
 $(WS_STAMP): $(VENV_STAMP) $(WS_INPUTS) tools/build_ws.sh tools/cmake/ros_wheels_include_fix.cmake
 	tools/build_ws.sh
 	@touch $@
+
+# Scene and tactile-atlas PNGs (also in docs/images/).
+render: build
+	MUJOCO_GL=egl $(RUN) haptic_sim_render --out out/render
 
 lint: venv
 	$(VENV)/bin/ruff check .

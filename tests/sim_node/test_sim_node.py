@@ -27,7 +27,11 @@ class SimPeer:
 
     def __init__(self, ros_graph, **parameters) -> None:
         self.g = ros_graph
-        ros_graph.start("haptic_sim", "haptic_sim", "sim_node", parameters=parameters or None)
+        # Paced (default 2x real time): the test's own wall-clock latencies, longer on a loaded
+        # machine, must stay small in sim time, or "wait 2 s of sim time" would end before a
+        # command even arrived at a simulator running 50x faster than real time.
+        parameters.setdefault("real_time_factor", 2.0)
+        ros_graph.start("haptic_sim", "haptic_sim", "sim_node", parameters=parameters)
         node = ros_graph.node
         self.latest: dict[str, object] = {}
         for topic, typ in (("joint_states", JointState), ("ft_sensor/wrench", WrenchStamped),

@@ -108,6 +108,13 @@ class RosGraph:
         stop([proc])
         return proc.returncode
 
+    def kill(self, name: str) -> None:
+        """SIGKILL one node (a crash, not a stop) and forget it, so waits don't flag it."""
+        proc = self.procs.pop(name)
+        proc.kill()
+        proc.wait(timeout=10)
+        proc.log_file.close()  # type: ignore[attr-defined]
+
     def close(self) -> None:
         """Stop every node, always; then shut the test's own ROS context down."""
         try:

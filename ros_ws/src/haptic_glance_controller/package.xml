@@ -13,6 +13,7 @@
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>haptic_msgs</exec_depend>
   <exec_depend>haptic_sim</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <!-- mujoco (pip): installed from PyPI by requirements.txt / the Dockerfile (no rosdep key). -->

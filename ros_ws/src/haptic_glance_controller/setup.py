@@ -22,6 +22,9 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
+            "cartesian_controller_node = haptic_glance_controller.cartesian_controller_node:main",
+            "glance_node = haptic_glance_controller.glance_node:main",
+            "glance_cli = haptic_glance_controller.glance_cli:main",
         ],
     },
 )

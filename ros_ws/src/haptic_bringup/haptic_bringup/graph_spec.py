@@ -11,6 +11,7 @@ the apt-ROS launch files (`launch/*.launch.py`) both read it, so they cannot dri
         executable: sim_node
         params: [pkg://haptic_sim/config/sim.yaml]      # then these, later files win
         parameters: {real_time_factor: 1.0}             # then these single overrides
+        args: [--verbose]           # command-line arguments before --ros-args
         on_exit: fail               # fail (default): the graph fails if it exits;
                                     # shutdown: its clean exit ends the whole graph with 0
       - name: driver
@@ -42,6 +43,7 @@ class NodeSpec:
     package: str | None = None
     executable: str | None = None
     cmd: tuple[str, ...] = ()
+    args: tuple[str, ...] = ()
     params: tuple[Path, ...] = ()
     parameters: dict[str, object] = field(default_factory=dict)
     remappings: dict[str, str] = field(default_factory=dict)
@@ -137,6 +139,7 @@ def load_graph(name_or_path: str) -> GraphSpec:
                 package=raw.get("package"),
                 executable=raw.get("executable"),
                 cmd=tuple(_strings(raw.get("cmd"), f"{where}: cmd")),
+                args=tuple(_strings(raw.get("args"), f"{where}: args")),
                 params=tuple(common)
                 + tuple(resolve_path(p, base) for p in _strings(raw.get("params"), where)),
                 parameters=dict(raw.get("parameters", {})),

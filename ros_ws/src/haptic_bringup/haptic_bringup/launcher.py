@@ -47,7 +47,7 @@ def node_command(node: NodeSpec, overrides_dir: Path) -> list[str]:
     params = list(node.params)
     if node.parameters:
         params.append(write_overrides(node.parameters, overrides_dir, node.name))
-    return head + ros_args(node.name, params, node.remappings)
+    return head + list(node.args) + ros_args(node.name, params, node.remappings)
 
 
 def _pump(name: str, proc: subprocess.Popen, out: queue.Queue, prefix: str) -> None:

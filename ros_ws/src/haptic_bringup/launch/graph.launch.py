@@ -20,6 +20,7 @@ def _nodes(context):
             package=spec.package,
             executable=spec.executable,
             name=spec.name,
+            arguments=list(spec.args),
             parameters=[str(p) for p in spec.params]
             + ([spec.parameters] if spec.parameters else []),
             remappings=list(spec.remappings.items()),

@@ -1,0 +1,114 @@
+"""Haptic glances per second through the node graph beside the same glances in a bare loop.
+
+  graph  sim_node (lockstep) + cartesian_controller_node + glance_node as separate processes,
+         glances requested through execute_glance (what the dataset collector and agent do)
+  bare   the same simulator, controller and state machine ticked in one plain Python loop
+         (haptic_glance_controller.plain_loop), no ROS
+Same poses on the same objects in both; prints the outcome and peak pad force per glance.
+ratio = graph glances/s / bare glances/s.
+
+Run: .venv/bin/python benchmarks/glance_throughput.py   (needs `make build`)
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+if "haptic_bringup" not in os.environ.get("AMENT_PREFIX_PATH", ""):  # re-exec in the ROS env
+    os.execv(str(REPO / "tools" / "ros_env.sh"),
+             [str(REPO / "tools" / "ros_env.sh"), sys.executable, *sys.argv])
+
+import numpy as np  # noqa: E402
+from haptic_bringup.graph_spec import share_dir  # noqa: E402
+from haptic_glance_controller.glance_machine import GlanceMachine, Outcome  # noqa: E402
+from haptic_glance_controller.impedance_control import CartesianImpedanceController  # noqa: E402
+from haptic_glance_controller.plain_loop import run_glance  # noqa: E402
+from haptic_msgs.srv import ExecuteGlance, PlaceObject  # noqa: E402
+from haptic_sim.kinematics import Kinematics  # noqa: E402
+from haptic_sim.simulator import HapticSimulator  # noqa: E402
+
+sys.path.insert(0, str(REPO / "tests"))
+from ros_harness import RosGraph  # noqa: E402
+
+ZONE = "zone_1"
+
+
+def poses(n: int) -> list[tuple[str, float, float]]:
+    """n glances cycling over the objects on a fixed pseudo-random set of (x, phi)."""
+    rng = np.random.default_rng(0)
+    objs = ["cuboid", "prism", "half_cylinder", "house"]
+    return [(objs[i % 4], float(rng.uniform(-0.6, 0.6)), float(rng.uniform(-0.2, 0.2) * math.pi))
+            for i in range(n)]
+
+
+def bare(glances: list[tuple[str, float, float]]) -> tuple[float, list[tuple[str, float]]]:
+    sim = HapticSimulator()
+    kin = Kinematics.from_description()
+    ctrl = CartesianImpedanceController(kin)
+    machine = GlanceMachine(None, sim.config.zones)
+    out = []
+    t0 = time.perf_counter()
+    for obj, x, phi in glances:
+        sim.place_object(obj, ZONE)
+        r = run_glance(sim, ctrl, machine, ZONE, x, phi)
+        out.append((Outcome(r.result.outcome).name, r.result.peak_force))
+    return time.perf_counter() - t0, out
+
+
+def graph(glances: list[tuple[str, float, float]], log_dir: Path
+          ) -> tuple[float, list[tuple[str, float]]]:
+    g = RosGraph(log_dir)
+    try:
+        g.start("haptic_sim", "haptic_sim", "sim_node",
+                params=[share_dir("haptic_sim") / "config/sim.yaml"],
+                parameters={"lockstep": True})
+        g.start("cartesian_impedance_controller", "haptic_glance_controller",
+                "cartesian_controller_node",
+                params=[share_dir("haptic_glance_controller")
+                        / "config/cartesian_impedance_controller.yaml"])
+        g.start("glance_controller", "haptic_glance_controller", "glance_node",
+                params=[share_dir("haptic_glance_controller") / "config/glance_controller.yaml"])
+        glance = g.client(ExecuteGlance, "execute_glance", timeout=30)
+        place = g.client(PlaceObject, "sim/place_object", timeout=30)
+        time.sleep(1.0)  # let the controller see joint states
+        out = []
+        t0 = time.perf_counter()
+        for obj, x, phi in glances:
+            assert g.call(place, PlaceObject.Request(object=obj, zone=ZONE)).success
+            res = g.call(glance, ExecuteGlance.Request(zone=ZONE, x=x, phi=phi), timeout=120)
+            out.append((Outcome(res.outcome).name, res.peak_force))
+        return time.perf_counter() - t0, out
+    finally:
+        g.close()
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--glances", type=int, default=12)
+    args = parser.parse_args()
+    glances = poses(args.glances)
+    t_bare, r_bare = bare(glances)
+    t_graph, r_graph = graph(glances, Path("/tmp/haptic_glance_bench_glance"))
+    print(f"{'object':14} {'x':>6} {'phi/pi':>7}  {'graph':>10} {'peak N':>7}  "
+          f"{'bare':>10} {'peak N':>7}")
+    for (obj, x, phi), (og, fg), (ob, fb) in zip(glances, r_graph, r_bare, strict=True):
+        print(f"{obj:14} {x:+6.2f} {phi / math.pi:+7.3f}  {og:>10} {fg:7.2f}  {ob:>10} {fb:7.2f}")
+    gps_graph, gps_bare = len(glances) / t_graph, len(glances) / t_bare
+    ok = [f for o, f in r_graph if o == "SUCCESS"]
+    same = sum(a[0] == b[0] for a, b in zip(r_graph, r_bare, strict=True))
+    print(f"RESULT graph_glances_per_s={gps_graph:.3g} bare_glances_per_s={gps_bare:.3g} "
+          f"ratio={gps_graph / gps_bare:.3g} glances={len(glances)} "
+          f"success={len(ok)} same_outcome_as_bare={same} "
+          f"peak_force_success_median={np.median(ok) if ok else float('nan'):.3g} "
+          f"peak_force_max={max(f for _, f in r_graph):.3g}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,35 @@
+# Every value, its unit and why: the DEFAULTS dict in haptic_glance_controller/glance_machine.py.
+# Node-only: sensor_watchdog_timeout (s wall without tactile/F-T data during a glance -> ERROR).
+glance_controller:
+  ros__parameters:
+    approach_height: 0.1
+    settle_time: 0.1
+    fast_speed: 0.05
+    slow_speed: 0.02
+    descent_acceleration: 0.5
+    slow_clearance: 0.015
+    max_object_height: 0.06
+    pad_half_extent: 0.048
+    min_height: -0.01
+    pressure_threshold: 0.25
+    max_force: 15.0
+    move_deviation_threshold: 0.03
+    probe_deviation_threshold: 0.03
+    move_linear_velocity: 0.25
+    move_linear_acceleration: 1.0
+    move_angular_velocity: 1.0
+    move_angular_acceleration: 4.0
+    lift_linear_velocity: 0.1
+    lift_linear_acceleration: 0.5
+    move_stiffness: [300.0, 300.0, 150.0, 150.0, 60.0, 40.0, 20.0]
+    move_damping: [20.0, 20.0, 10.0, 10.0, 4.0, 3.0, 1.5]
+    probe_stiffness: [120.0, 120.0, 60.0, 60.0, 24.0, 16.0, 8.0]
+    probe_damping: [12.6, 12.6, 6.3, 6.3, 2.5, 1.9, 0.95]
+    to_pos_timeout: 6.0
+    go_down_timeout: 10.0
+    go_up_timeout: 4.0
+    state_latency_guard: 0.1
+    x_limits: [-1.0, 1.0]
+    phi_limits: [-0.9424777960769379, 0.9424777960769379]
+    world_frame: world
+    sensor_watchdog_timeout: 1.0

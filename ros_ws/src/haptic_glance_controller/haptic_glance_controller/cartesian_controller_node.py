@@ -1,0 +1,184 @@
+"""`cartesian_impedance_controller`: Cartesian targets in, joint-impedance commands out.
+
+In the style of FZI's cartesian_controllers: PoseStamped / haptic_msgs/CartesianTarget targets,
+joint states as feedback; the per-cycle logic (interpolation, IK on the shared robot description,
+deviation monitoring) is plain Python in impedance_control.py. One control cycle runs per
+received joint state, so the driver's rate (the FRI cycle) paces the loop, and the trajectory
+runs on the driver's stamps (sim time in simulation). A wall-clock watchdog catches a silent
+driver, which would otherwise freeze sim time and hide its own staleness.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+import mujoco
+import numpy as np
+import rclpy
+from geometry_msgs.msg import PoseStamped
+from haptic_msgs.msg import CartesianTarget, ContactEvent, ControllerState, JointImpedanceCommand
+from haptic_sim.kinematics import DEFAULT_JOINTS, Kinematics
+from haptic_sim.messages import msg_to_pose, pose_to_msg, to_seconds
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from .impedance_control import DEFAULTS, CartesianImpedanceController, ControllerParams, State
+
+
+class CartesianControllerNode(Node):
+    """Thin ROS shell around CartesianImpedanceController."""
+
+    def __init__(self) -> None:
+        super().__init__("cartesian_impedance_controller")
+        params = {k: self.declare_parameter(k, v).value for k, v in DEFAULTS.items()}
+        self.world_frame = self.declare_parameter("world_frame", "world").value
+        self.base_frame = self.declare_parameter("base_frame", "lwr_base").value
+        state_rate = float(self.declare_parameter("state_rate", 100.0).value)
+        self.watchdog_timeout = float(self.declare_parameter("watchdog_timeout", 0.5).value)
+        self.kin = Kinematics.from_description()
+        self.ctrl = CartesianImpedanceController(self.kin, ControllerParams.from_dict(params))
+        self.joint_names = list(DEFAULT_JOINTS)
+        self._base = _body_pose(self.kin.model, "lwr_base")  # world <- base, fixed
+        self._rx_wall: float | None = None
+        self._stamp = None
+        self._last_state = -1
+
+        self.pub_cmd = self.create_publisher(JointImpedanceCommand, "joint_impedance_command", 10)
+        self.pub_state = self.create_publisher(ControllerState, "controller/state", 10)
+        self.pub_pose = self.create_publisher(PoseStamped, "current_pose", 10)
+        self.pub_event = self.create_publisher(ContactEvent, "contact_events", 10)
+        self.create_subscription(JointState, "joint_states", self._on_joint_state,
+                                 qos_profile_sensor_data)
+        self.create_subscription(CartesianTarget, "target", self._on_target, 10)
+        self.create_subscription(PoseStamped, "target_pose",
+                                 lambda m: self._on_target(CartesianTarget(pose=m)), 10)
+        self.create_service(Trigger, "controller/stop", self._on_stop)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(1.0 / state_rate, self._on_timer, clock=steady)
+        self.get_logger().info(f"controlling {self.joint_names} on joint_states; "
+                               f"poses in '{self.world_frame}' or '{self.base_frame}'")
+
+    # ------------------------------------------------------------------ frames
+    def _to_world(self, msg: PoseStamped) -> tuple[np.ndarray, np.ndarray]:
+        pos, quat = msg_to_pose(msg.pose)
+        frame = msg.header.frame_id or self.world_frame
+        if frame == self.world_frame:
+            return pos, quat
+        if frame == self.base_frame:
+            bpos, bquat = self._base
+            out_p, out_q = np.zeros(3), np.zeros(4)
+            mujoco.mju_rotVecQuat(out_p, pos, bquat)
+            mujoco.mju_mulQuat(out_q, bquat, quat)
+            return out_p + bpos, out_q
+        raise ValueError(f"target frame '{frame}' is neither '{self.world_frame}' nor "
+                         f"'{self.base_frame}'")
+
+    # ------------------------------------------------------------------ callbacks
+    def _on_joint_state(self, msg: JointState) -> None:
+        try:
+            q = np.array([msg.position[list(msg.name).index(n)] for n in self.joint_names])
+        except (ValueError, IndexError):
+            self.get_logger().error(f"joint_states lacks joints {self.joint_names}",
+                                    throttle_duration_sec=2.0)
+            return
+        self._rx_wall, self._stamp = time.monotonic(), msg.header.stamp
+        t = to_seconds(msg.header.stamp)
+        cmd = self.ctrl.update(q, t, t)
+        if cmd is not None:
+            out = JointImpedanceCommand(name=self.joint_names, position=cmd.q.tolist(),
+                                        stiffness=cmd.stiffness.tolist(),
+                                        damping=cmd.damping.tolist())
+            out.header.stamp = msg.header.stamp
+            self.pub_cmd.publish(out)
+            if cmd.event is not None:
+                self._publish_deviation(cmd.event)
+        if self.ctrl.state != self._last_state:
+            self._publish_state()
+
+    def _on_target(self, msg: CartesianTarget) -> None:
+        try:
+            pos, quat = self._to_world(msg.pose)
+            limits = self.ctrl.params.limits.with_defaults(
+                msg.max_linear_velocity, msg.max_linear_acceleration,
+                msg.max_angular_velocity, msg.max_angular_acceleration)
+            now = to_seconds(self._stamp) if self._stamp is not None else -math.inf
+            self.ctrl.set_target(pos, quat, limits,
+                                 list(msg.joint_stiffness) or None, list(msg.joint_damping) or None,
+                                 msg.deviation_threshold or None, now=now)
+        except ValueError as exc:
+            self.get_logger().error(f"target rejected: {exc}")
+            self.ctrl.message = f"target rejected: {exc}"
+        self._publish_state()
+
+    def _on_stop(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+        self.ctrl.stop("stop requested")
+        self._publish_state()
+        res.success, res.message = True, "holding the current pose"
+        return res
+
+    def _on_timer(self) -> None:
+        stale = self._rx_wall is None or time.monotonic() - self._rx_wall > self.watchdog_timeout
+        if stale and self.ctrl.state in (State.MOVING, State.REACHED, State.STOPPED):
+            self.ctrl.fault(f"no joint states for {self.watchdog_timeout:g} s (driver lost?)")
+            self.get_logger().error(self.ctrl.message)
+        self._publish_state()
+
+    # ------------------------------------------------------------------ outputs
+    def _publish_state(self) -> None:
+        st = self.ctrl.status()
+        self._last_state = st.state
+        msg = ControllerState(state=int(st.state), position_deviation=float(st.position_deviation),
+                              orientation_deviation=float(st.orientation_deviation),
+                              max_joint_deviation=float(st.max_joint_deviation),
+                              message=st.message)
+        msg.header.frame_id = self.world_frame
+        if self._stamp is not None:
+            msg.header.stamp = self._stamp
+        for field, p, q in (("actual_pose", st.actual_pos, st.actual_quat),
+                            ("desired_pose", st.desired_pos, st.desired_quat),
+                            ("target_pose", st.target_pos, st.target_quat)):
+            if p is not None:
+                setattr(msg, field, pose_to_msg(p, q))
+        self.pub_state.publish(msg)
+        if st.actual_pos is not None:
+            pose = PoseStamped(pose=msg.actual_pose)
+            pose.header = msg.header
+            self.pub_pose.publish(pose)
+
+    def _publish_deviation(self, ev) -> None:
+        msg = ContactEvent(type=ContactEvent.DEVIATION, source=self.get_name(),
+                           value=float(ev.value), threshold=float(ev.threshold),
+                           sensor_pose=pose_to_msg(ev.actual_pos, ev.actual_quat))
+        msg.header.frame_id = self.world_frame
+        msg.header.stamp = self._stamp
+        self.pub_event.publish(msg)
+        self.get_logger().warning(f"DEVIATION {ev.value * 1e3:.1f} mm > "
+                                  f"{ev.threshold * 1e3:.1f} mm: motion stopped")
+
+
+def _body_pose(model: mujoco.MjModel, body: str) -> tuple[np.ndarray, np.ndarray]:
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    b = model.body(body).id
+    return data.xpos[b].copy(), data.xquat[b].copy()
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=args)
+    try:
+        rclpy.spin(CartesianControllerNode())
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,81 @@
+"""`glance_cli`: run haptic glances from the command line (there is no `ros2 service call`).
+
+    glance_cli --object cuboid --zone zone_1 --x 0.0 0.5 --phi 0.0 0.628
+places the object through the simulator's sim/place_object (if that service exists), runs one
+glance per (x, phi) pair through execute_glance and prints each outcome; exits 1 on a failure
+to reach the services, 0 otherwise.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+import rclpy
+from haptic_msgs.srv import ExecuteGlance, PlaceObject
+from haptic_sim.messages import msg_to_image
+from rclpy.node import Node
+
+OUTCOMES = {v: k for k, v in vars(ExecuteGlance.Response).items()
+            if k.isupper() and isinstance(v, int)}
+
+
+def wait_future(node: Node, future, timeout: float):
+    deadline = time.monotonic() + timeout
+    while not future.done():
+        if time.monotonic() > deadline:
+            raise TimeoutError("no answer")
+        rclpy.spin_once(node, timeout_sec=0.05)
+    return future.result()
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="glance_cli", description=__doc__.split("\n")[0])
+    parser.add_argument("--zone", default="zone_1")
+    parser.add_argument("--object", default=None, help="place this object first (simulation)")
+    parser.add_argument("--x", type=float, nargs="+", default=[0.0])
+    parser.add_argument("--phi", type=float, nargs="+", default=[0.0])
+    parser.add_argument("--timeout", type=float, default=60.0, help="s per call")
+    args, ros_args = parser.parse_known_args(argv)
+    if len(args.x) != len(args.phi):
+        parser.error("--x and --phi need the same number of values")
+    rclpy.init(args=ros_args)
+    node = Node("glance_cli")
+    try:
+        glance = node.create_client(ExecuteGlance, "execute_glance")
+        if not glance.wait_for_service(timeout_sec=args.timeout):
+            print("glance_cli: execute_glance not available", file=sys.stderr)
+            return 1
+        if args.object:
+            place = node.create_client(PlaceObject, "sim/place_object")
+            if not place.wait_for_service(timeout_sec=10.0):
+                print("glance_cli: sim/place_object not available", file=sys.stderr)
+                return 1
+            res = wait_future(node, place.call_async(
+                PlaceObject.Request(object=args.object, zone=args.zone)), args.timeout)
+            print(f"place {args.object} in {args.zone}: {res.message}", flush=True)
+            if not res.success:
+                return 1
+        for x, phi in zip(args.x, args.phi, strict=True):
+            res = wait_future(node, glance.call_async(
+                ExecuteGlance.Request(zone=args.zone, x=x, phi=phi)), args.timeout)
+            line = (f"glance x={x:+.2f} phi={phi:+.3f}: {OUTCOMES.get(res.outcome, res.outcome)}"
+                    f" peak {res.peak_force:.1f} N, {res.wall_time:.2f} s wall")
+            if res.outcome == ExecuteGlance.Response.SUCCESS:
+                img = msg_to_image(res.pressure)
+                line += f", {int((img > 0.05).sum())} taxels, max {img.max():.2f}"
+            else:
+                line += f" ({res.message})"
+            print(line, flush=True)
+    except TimeoutError:
+        print("glance_cli: a service call timed out", file=sys.stderr)
+        return 1
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,276 @@
+"""`glance_controller`: the haptic-glance service (paper Fig. 3) over the Cartesian controller.
+
+`execute_glance(zone, x, phi)` runs To Pos -> Go Down -> Go Up by sending CartesianTargets and
+watching tactile/image, ft_sensor/wrench, controller/state and contact_events; the decisions
+are plain Python in glance_machine.py.
+
+Threads: the sensor subscriptions live on a helper node (`<name>_io`) spun by its own
+single-threaded executor, and each tactile image is one tick of the machine, on its stamp (sim
+time). The service blocks until the machine finishes; it runs on a small multi-threaded
+executor (services and a 10 Hz watchdog only, never the high-rate topics) so that a second
+request gets BUSY meanwhile. (An `async` service awaiting a Future starves every subscription of
+rclpy 7.1's single-threaded executor: measured, 0 messages delivered while it waits.) The
+wall-clock watchdog ends a glance with ERROR if the sensors fall silent (a dead driver also
+freezes sim time).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import rclpy
+from builtin_interfaces.msg import Duration
+from geometry_msgs.msg import PoseStamped, WrenchStamped
+from haptic_msgs.msg import CartesianTarget, ContactEvent, ControllerState, GlanceState
+from haptic_msgs.srv import ExecuteGlance
+from haptic_sim.messages import msg_to_image, pose_to_msg, stamp, to_seconds
+from haptic_sim.world import WorldConfig
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import (
+    ExternalShutdownException,
+    MultiThreadedExecutor,
+    SingleThreadedExecutor,
+)
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+from sensor_msgs.msg import Image
+from std_srvs.srv import Trigger
+
+from .glance_machine import DEFAULTS, GlanceMachine, GlanceParams, GlanceRequestError, Outcome
+
+
+@dataclass
+class _Deviation:
+    """The controller's DEVIATION event as the machine expects it (value, threshold)."""
+
+    value: float
+    threshold: float
+
+
+def _duration(seconds: float) -> Duration:
+    ns = max(0, round(seconds * 1e9))
+    return Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+class GlanceControllerNode(Node):
+    """Thin ROS shell around GlanceMachine."""
+
+    def __init__(self) -> None:
+        super().__init__("glance_controller")
+        params = {k: self.declare_parameter(k, v).value for k, v in DEFAULTS.items()}
+        world_file = self.declare_parameter("world_file", "").value
+        self.world_frame = self.declare_parameter("world_frame", "world").value
+        self.watchdog = float(self.declare_parameter("sensor_watchdog_timeout", 1.0).value)
+        zones = WorldConfig.load(world_file or None).zones
+        self.machine = GlanceMachine(GlanceParams.from_dict(params), zones)
+        self._ctrl_state = ControllerState.IDLE
+        self._ctrl_msg: ControllerState | None = None
+        self._wrench: WrenchStamped | None = None
+        self._deviation: _Deviation | None = None
+        self._last_rx: float | None = None
+        self._now = 0.0
+        self._captured: tuple[Image, WrenchStamped | None, ControllerState | None] | None = None
+
+        self._lock = threading.Lock()  # machine and latest readings: io thread vs service
+        self._finished = threading.Event()
+        self._result = None
+        self._request = ("", 0.0, 0.0)
+
+        self.pub_target = self.create_publisher(CartesianTarget, "target", 10)
+        self.pub_state = self.create_publisher(GlanceState, "glance/state", 10)
+        self.pub_event = self.create_publisher(ContactEvent, "contact_events", 10)
+        # Not subject to the command line's remaps (`__node:=` would rename it to our name).
+        self.io = Node(f"{self.get_name()}_io", context=self.context, use_global_arguments=False)
+        io = self.io
+        io.create_subscription(Image, "tactile/image", self._on_tactile, qos_profile_sensor_data)
+        io.create_subscription(WrenchStamped, "ft_sensor/wrench",
+                               lambda m: setattr(self, "_wrench", m), qos_profile_sensor_data)
+        io.create_subscription(ControllerState, "controller/state", self._on_ctrl_state, 10)
+        io.create_subscription(ContactEvent, "contact_events", self._on_event, 10)
+        self.stop_client = io.create_client(Trigger, "controller/stop")
+        group = ReentrantCallbackGroup()
+        self.create_service(ExecuteGlance, "execute_glance", self._on_execute,
+                            callback_group=group)
+        self.create_timer(0.1, self._on_watchdog, clock=Clock(clock_type=ClockType.STEADY_TIME),
+                          callback_group=group)
+        self.get_logger().info(f"execute_glance ready for zones {sorted(zones)}")
+
+    # ------------------------------------------------------------------ inputs
+    def _on_ctrl_state(self, msg: ControllerState) -> None:
+        self._ctrl_state, self._ctrl_msg = msg.state, msg
+
+    def _on_event(self, msg: ContactEvent) -> None:
+        if msg.type == ContactEvent.DEVIATION and msg.source != self.get_name():
+            self._deviation = _Deviation(msg.value, msg.threshold)
+
+    def _on_tactile(self, msg: Image) -> None:
+        self._last_rx = time.monotonic()
+        self._now = to_seconds(msg.header.stamp)
+        with self._lock:
+            if not self.machine.busy:
+                return
+            img = msg_to_image(msg)
+            w = self._wrench.wrench.force if self._wrench is not None else None
+            force = np.array([w.x, w.y, w.z]) if w is not None else None
+            action = self.machine.on_tick(self._now, self._ctrl_state, float(img.max()), force,
+                                          self._deviation)
+            self._deviation = None
+            if action.capture:
+                self._captured = (msg, self._wrench, self._ctrl_msg)
+            self._act(action)
+
+    def _on_watchdog(self) -> None:
+        with self._lock:
+            if self.machine.busy and (self._last_rx is None
+                                      or time.monotonic() - self._last_rx > self.watchdog):
+                self.get_logger().error(f"no tactile data for {self.watchdog:g} s: aborting")
+                self._act(self.machine.abort(self._now, Outcome.ERROR,
+                                             f"sensor data lost for {self.watchdog:g} s "
+                                             "(driver or simulator down?)"))
+
+    # ------------------------------------------------------------------ outputs
+    def _send(self, req) -> None:
+        t = CartesianTarget(
+            max_linear_velocity=float(req.limits.max_linear_velocity),
+            max_linear_acceleration=float(req.limits.max_linear_acceleration),
+            max_angular_velocity=float(req.limits.max_angular_velocity),
+            max_angular_acceleration=float(req.limits.max_angular_acceleration),
+            joint_stiffness=[float(v) for v in req.stiffness],
+            joint_damping=[float(v) for v in req.damping],
+            deviation_threshold=float(req.deviation_threshold))
+        t.pose.header.frame_id = self.world_frame
+        t.pose.pose = pose_to_msg(req.pos, req.quat)
+        self.pub_target.publish(t)
+
+    def _act(self, action) -> None:
+        if action.motion is not None:
+            self._send(action.motion)
+        if action.stop and self.stop_client.service_is_ready():
+            self.stop_client.call_async(Trigger.Request())
+        for tr in action.transitions:
+            m = self.machine
+            msg = GlanceState(glance_id=tr.glance_id, state=int(tr.state),
+                              previous_state=int(tr.previous), message=tr.message,
+                              outcome=255 if tr.outcome is None else int(tr.outcome))
+            if m.result is not None or m.busy:
+                msg.zone, msg.x, msg.phi = self._request
+            msg.header.stamp = self._stamp(tr.time)
+            self.pub_state.publish(msg)
+        if action.result is not None:
+            self._result = action.result
+            self._finished.set()
+
+    @staticmethod
+    def _stamp(t: float):
+        return stamp(max(t, 0.0))
+
+    # ------------------------------------------------------------------ the service
+    def _on_execute(self, req: ExecuteGlance.Request,
+                    res: ExecuteGlance.Response) -> ExecuteGlance.Response:
+        wall0 = time.monotonic()
+        with self._lock:
+            fresh = self._last_rx is not None and wall0 - self._last_rx < self.watchdog
+            if not fresh and not self.machine.busy and self.machine.validate(
+                    req.zone, req.x, req.phi) is None:
+                res.outcome = ExecuteGlance.Response.ERROR
+                res.message = "no tactile data: is the driver / simulator running?"
+                return res
+            try:
+                first = self.machine.start(req.zone, req.x, req.phi, self._now)
+            except GlanceRequestError as exc:
+                res.outcome, res.message = int(exc.outcome), str(exc)
+                self.get_logger().warning(f"glance refused: {exc}")
+                return res
+            self._request = (req.zone, float(req.x), float(req.phi))
+            self._captured, self._deviation, self._result = None, None, None
+            self._finished.clear()
+            self._send(first)
+        p = self.machine.params
+        limit = p.to_pos_timeout + p.go_down_timeout + p.go_up_timeout + 10 * self.watchdog
+        if not self._finished.wait(timeout=limit):  # sim time may crawl; never hang forever
+            with self._lock:
+                self._act(self.machine.abort(self._now, Outcome.TIMEOUT,
+                                             f"no result after {limit:g} s wall"))
+        with self._lock:
+            result = self._result
+            self._fill(res, result, time.monotonic() - wall0)
+        self.get_logger().info(
+            f"glance {result.glance_id} {req.zone} x={req.x:+.2f} phi={req.phi:+.3f}: "
+            f"{Outcome(result.outcome).name} peak {result.peak_force:.1f} N "
+            f"({result.total_duration:.2f} s sim, {res.wall_time:.2f} s wall)")
+        return res
+
+    def _fill(self, res: ExecuteGlance.Response, r, wall: float) -> None:
+        res.outcome, res.message, res.glance_id = int(r.outcome), r.message, r.glance_id
+        res.peak_force = float(r.peak_force)
+        res.to_pos_duration = _duration(r.to_pos_duration)
+        res.go_down_duration = _duration(r.go_down_duration)
+        res.go_up_duration = _duration(r.go_up_duration)
+        res.wall_time = wall
+        if self._captured is not None:
+            image, wrench, ctrl = self._captured
+            if r.outcome == Outcome.SUCCESS:
+                res.pressure = image
+            if wrench is not None:
+                res.wrench = wrench
+            if ctrl is not None:
+                res.sensor_pose = PoseStamped(header=ctrl.header, pose=ctrl.actual_pose)
+        if r.outcome != Outcome.SUCCESS and math.isfinite(r.event_force):
+            kind = {Outcome.HIGH_FORCE: ContactEvent.HIGH_FORCE,
+                    Outcome.DEVIATION: ContactEvent.DEVIATION}.get(Outcome(r.outcome))
+            if kind is not None:
+                self._publish_event(kind, r.event_force, self.machine.params.max_force)
+        elif r.outcome == Outcome.SUCCESS:
+            self._publish_event(ContactEvent.TACTILE, r.event_tactile_max,
+                                self.machine.params.pressure_threshold)
+
+    def _publish_event(self, kind: int, value: float, threshold: float) -> None:
+        msg = ContactEvent(type=kind, source=self.get_name(), value=float(value),
+                           threshold=float(threshold))
+        msg.header.stamp = self._stamp(self._now)
+        msg.header.frame_id = self.world_frame
+        if self._captured is not None:
+            _, wrench, ctrl = self._captured
+            if wrench is not None:
+                msg.wrench = wrench.wrench
+            if ctrl is not None:
+                msg.sensor_pose = ctrl.actual_pose
+        self.pub_event.publish(msg)
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=args)
+    node = GlanceControllerNode()
+    io_executor = SingleThreadedExecutor()
+    io_executor.add_node(node.io)
+    io_thread = threading.Thread(target=_spin, args=(io_executor,), name="sensors", daemon=True)
+    io_thread.start()
+    executor = MultiThreadedExecutor(num_threads=2)
+    executor.add_node(node)
+    try:
+        _spin(executor)
+    finally:
+        rclpy.try_shutdown()
+        io_thread.join(timeout=5.0)
+        io_executor.shutdown()
+        executor.shutdown()
+        node.io.destroy_node()
+        node.destroy_node()
+    return 0
+
+
+def _spin(executor) -> None:
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+
+
+if __name__ == "__main__":
+    sys.exit(main())

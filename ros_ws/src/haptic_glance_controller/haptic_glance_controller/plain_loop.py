@@ -1,0 +1,87 @@
+"""One glance in a plain loop (no ROS): HapticSimulator + CartesianImpedanceController +
+GlanceMachine, ticked exactly as the nodes tick them. The tests' reference and the benchmarks'
+bare baseline."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from haptic_sim.simulator import HapticSimulator
+
+    from .glance_machine import GlanceMachine, GlanceResult
+    from .impedance_control import CartesianImpedanceController
+
+PERIOD = 0.004  # s: the sim node's joint-state period
+
+
+@dataclass
+class LoopResult:
+    result: GlanceResult
+    image: np.ndarray | None  # tactile image of the captured (event) tick
+    wrench_force: np.ndarray | None
+    sensor_pos: np.ndarray | None
+    peak_ft_contact: float  # max |F - F_free| over the whole glance, read every tick (N)
+    sim_time: float  # s
+    wall_time: float  # s
+    commands: list[np.ndarray] = field(default_factory=list)  # joint targets sent, per tick
+
+
+def run_glance(sim: HapticSimulator, ctrl: CartesianImpedanceController,
+               machine: GlanceMachine, zone: str, x: float, phi: float,
+               max_time: float = 20.0, clock: Any = None) -> LoopResult:
+    """One glance as the nodes would run it, one tick per 4 ms of sim time.
+
+    Order per tick: read sensors -> machine.on_tick (controller state of the last update) ->
+    controller.set_target if asked -> controller.update -> sim.set_command -> sim.step(4).
+    ``clock(sim_time) -> now`` replaces the time source given to the machine (fake time).
+    """
+    from .impedance_control import State
+
+    per = round(PERIOD / sim.timestep)
+    clock = clock or (lambda t: t)
+    w0, t0 = time.perf_counter(), sim.time
+    ctrl.update(sim.joint_state()[0], sim.time, sim.time)
+    req = machine.start(zone, x, phi, clock(sim.time))
+    ctrl.set_target(req.pos, req.quat, req.limits, req.stiffness, req.damping,
+                    req.deviation_threshold, now=sim.time)
+    f_free = None
+    image = force = pos = None
+    peak = 0.0
+    event = None
+    commands = []
+    while sim.time - t0 < max_time:
+        f = sim.wrench()[0]
+        img = sim.tactile_image()
+        action = machine.on_tick(clock(sim.time), ctrl.state, float(img.max()), f, event)
+        if f_free is None and machine.phase.name == "GO_DOWN":
+            f_free = f.copy()
+        if f_free is not None:
+            peak = max(peak, float(np.linalg.norm(f - f_free)))
+        if action.capture:
+            image, force, pos = img.copy(), f.copy(), sim.sensor_pose()[0]
+        if action.stop:
+            ctrl.stop("glance aborted")
+        if action.result is not None:
+            break
+        if action.motion is not None:
+            m = action.motion
+            ctrl.set_target(m.pos, m.quat, m.limits, m.stiffness, m.damping,
+                            m.deviation_threshold, now=sim.time)
+        cmd = ctrl.update(sim.joint_state()[0], sim.time, sim.time)
+        event = None
+        if cmd is not None:
+            sim.set_command(cmd.q, cmd.stiffness, cmd.damping)
+            event = cmd.event
+            commands.append(cmd.q)
+        if ctrl.state == State.ERROR:
+            pass  # the machine sees it next tick
+        sim.step(per)
+    else:
+        raise AssertionError(f"glance did not finish in {max_time} s (phase {machine.phase})")
+    return LoopResult(machine.result, image, force, pos, peak, sim.time - t0,
+                      time.perf_counter() - w0, commands)

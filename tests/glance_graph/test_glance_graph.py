@@ -7,6 +7,7 @@ import time
 
 import numpy as np
 import pytest
+from haptic_msgs.msg import ControllerState, GlanceState
 from haptic_msgs.srv import ExecuteGlance, PlaceObject
 from haptic_sim.messages import msg_to_image, to_seconds
 from rclpy.qos import qos_profile_sensor_data
@@ -108,8 +109,11 @@ def test_a_second_request_while_one_runs_is_busy(stack):
 
 def test_killing_the_sim_mid_glance_errors_fast_and_a_restart_recovers(stack):
     stack.place("cuboid")
+    states: list[GlanceState] = []
+    stack.g.node.create_subscription(GlanceState, "glance/state", states.append, 10)
     fut = stack.glance.call_async(ExecuteGlance.Request(zone="zone_1", x=0.0, phi=0.0))
-    time.sleep(0.8)
+    stack.g.spin_until(lambda: any(s.state == GlanceState.GO_DOWN for s in states), 30,
+                       "the glance to reach Go Down")
     assert not fut.done()
     stack.g.kill("haptic_sim")
     killed = time.monotonic()
@@ -120,9 +124,16 @@ def test_killing_the_sim_mid_glance_errors_fast_and_a_restart_recovers(stack):
     stack.start_sim()  # a fresh sim: home pose, empty zones, sim time from 0
     # DDS keeps a SIGKILLed participant's endpoints until their lease expires: wait for the new
     # sim's own data, then talk to it through fresh clients.
+    ctrl: list[ControllerState] = []
+    stack.g.node.create_subscription(ControllerState, "controller/state", ctrl.append, 10)
     stack.g.spin_until(lambda: to_seconds(stack.joints[-1].header.stamp) < t_dead, 30,
                        "joint states of the restarted sim")
+    stack.g.spin_until(lambda: ctrl and to_seconds(ctrl[-1].header.stamp) < t_dead, 30,
+                       "the controller to see the restarted sim")
     stack.place_client = stack.g.client(PlaceObject, "sim/place_object", timeout=30)
     stack.place("cuboid")
-    res = stack.run(0.0, 0.0)
+    for _ in range(5):  # the glance node may still be discovering the new sim: it says so
+        res = stack.run(0.0, 0.0)
+        if not (res.outcome == R.ERROR and "no tactile data" in res.message):
+            break
     assert res.outcome == R.SUCCESS, res.message

@@ -27,4 +27,4 @@ cartesian_impedance_controller:
     world_frame: world
     base_frame: lwr_base
     state_rate: 100.0
-    watchdog_timeout: 0.5
+    watchdog_timeout: 1.0

@@ -17,7 +17,7 @@ import time
 import mujoco
 import numpy as np
 import rclpy
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PoseStamped, WrenchStamped
 from haptic_msgs.msg import CartesianTarget, ContactEvent, ControllerState, JointImpedanceCommand
 from haptic_sim.kinematics import DEFAULT_JOINTS, Kinematics
 from haptic_sim.messages import msg_to_pose, pose_to_msg, to_seconds
@@ -40,13 +40,18 @@ class CartesianControllerNode(Node):
         self.world_frame = self.declare_parameter("world_frame", "world").value
         self.base_frame = self.declare_parameter("base_frame", "lwr_base").value
         state_rate = float(self.declare_parameter("state_rate", 100.0).value)
-        self.watchdog_timeout = float(self.declare_parameter("watchdog_timeout", 0.5).value)
+        self.watchdog_timeout = float(self.declare_parameter("watchdog_timeout", 1.0).value)
         self.kin = Kinematics.from_description()
         self.ctrl = CartesianImpedanceController(self.kin, ControllerParams.from_dict(params))
         self.joint_names = list(DEFAULT_JOINTS)
         self._base = _body_pose(self.kin.model, "lwr_base")  # world <- base, fixed
         self._rx_wall: float | None = None
+        self._force: np.ndarray | None = None  # latest F/T force [N], sensor frame
+        self._force_limit = 0.0  # [N] of the running motion, 0 = off
+        self._force_tare: np.ndarray | None = None
+        self._last_force_limit = 0.0
         self._stamp = None
+        self._q: np.ndarray | None = None
         self._last_state = -1
 
         self.pub_cmd = self.create_publisher(JointImpedanceCommand, "joint_impedance_command", 10)
@@ -54,6 +59,8 @@ class CartesianControllerNode(Node):
         self.pub_pose = self.create_publisher(PoseStamped, "current_pose", 10)
         self.pub_event = self.create_publisher(ContactEvent, "contact_events", 10)
         self.create_subscription(JointState, "joint_states", self._on_joint_state,
+                                 qos_profile_sensor_data)
+        self.create_subscription(WrenchStamped, "ft_sensor/wrench", self._on_wrench,
                                  qos_profile_sensor_data)
         self.create_subscription(CartesianTarget, "target", self._on_target, 10)
         self.create_subscription(PoseStamped, "target_pose",
@@ -87,19 +94,56 @@ class CartesianControllerNode(Node):
             self.get_logger().error(f"joint_states lacks joints {self.joint_names}",
                                     throttle_duration_sec=2.0)
             return
-        self._rx_wall, self._stamp = time.monotonic(), msg.header.stamp
-        t = to_seconds(msg.header.stamp)
-        cmd = self.ctrl.update(q, t, t)
+        if self._stamp is not None and to_seconds(msg.header.stamp) < to_seconds(self._stamp):
+            # Driver restarted (its clock went back): nothing from before is valid any more.
+            self.get_logger().warning("joint_states time went backwards: driver restarted, "
+                                      "controller reset")
+            self.ctrl.reset()
+            self._force = self._force_tare = None
+            self._force_limit = 0.0
+        self._rx_wall, self._stamp, self._q = time.monotonic(), msg.header.stamp, q
+        self._cycle()
+
+    def _cycle(self) -> None:
+        """One control cycle on the last measured state: command out, events, state."""
+        t = to_seconds(self._stamp)
+        self._check_force()
+        cmd = self.ctrl.update(self._q, t, t)
         if cmd is not None:
             out = JointImpedanceCommand(name=self.joint_names, position=cmd.q.tolist(),
                                         stiffness=cmd.stiffness.tolist(),
                                         damping=cmd.damping.tolist())
-            out.header.stamp = msg.header.stamp
+            out.header.stamp = self._stamp
             self.pub_cmd.publish(out)
             if cmd.event is not None:
                 self._publish_deviation(cmd.event)
         if self.ctrl.state != self._last_state:
             self._publish_state()
+
+    def _on_wrench(self, msg: WrenchStamped) -> None:
+        f = msg.wrench.force
+        self._force = np.array([f.x, f.y, f.z])
+
+    def _check_force(self) -> None:
+        """The force stop of a probing motion, at the control rate: a stop decided one hop
+        away (the glance node) comes several cycles late, and a housing contact stiffens fast."""
+        if (self._force_limit <= 0.0 or self._force is None or self._force_tare is None
+                or self.ctrl.state != State.MOVING):
+            return
+        contact = float(np.linalg.norm(self._force - self._force_tare))
+        if contact > self._force_limit:
+            self.ctrl.stop(f"contact force {contact:.1f} N > {self._force_limit:g} N")
+            self._force_limit = 0.0
+            st = self.ctrl.status()
+            ev = ContactEvent(type=ContactEvent.HIGH_FORCE, source=self.get_name(),
+                              value=contact, threshold=float(self._last_force_limit))
+            if st.actual_pos is not None:
+                ev.sensor_pose = pose_to_msg(st.actual_pos, st.actual_quat)
+            ev.wrench.force.x, ev.wrench.force.y, ev.wrench.force.z = self._force.tolist()
+            ev.header.frame_id = self.world_frame
+            ev.header.stamp = self._stamp
+            self.pub_event.publish(ev)
+            self.get_logger().warning(f"HIGH_FORCE {contact:.1f} N: motion stopped")
 
     def _on_target(self, msg: CartesianTarget) -> None:
         try:
@@ -111,9 +155,20 @@ class CartesianControllerNode(Node):
             self.ctrl.set_target(pos, quat, limits,
                                  list(msg.joint_stiffness) or None, list(msg.joint_damping) or None,
                                  msg.deviation_threshold or None, now=now)
+            limit = float(msg.max_contact_force)
+            if not (math.isfinite(limit) and limit >= 0.0):
+                raise ValueError(f"max_contact_force must be >= 0, got {limit}")
+            if limit > 0.0 and self._force_limit == 0.0:
+                self._force_tare = self._force  # F/T at the start of the probing motion
+            self._force_limit = self._last_force_limit = limit
         except ValueError as exc:
             self.get_logger().error(f"target rejected: {exc}")
             self.ctrl.message = f"target rejected: {exc}"
+            self._publish_state()
+            return
+        # Command at once: a lockstep driver advances only on commands, so waiting for its
+        # next state would stall the motion for a whole republish period.
+        self._cycle()
         self._publish_state()
 
     def _on_stop(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:

@@ -198,6 +198,7 @@ class MotionRequest:
     damping: tuple[float, ...]
     deviation_threshold: float
     label: str  # to_pos | descend_fast | descend_slow | go_up
+    max_contact_force: float = 0.0  # N: the controller's own force stop (0 = off); Go Down only
 
 
 @dataclass(frozen=True)
@@ -388,7 +389,9 @@ class GlanceMachine:
                 event = (Outcome.SUCCESS, f"tactile {tactile_max:.3f} >= "
                                           f"{p.pressure_threshold}")
                 action.capture = True
-            elif fmag >= p.max_force:
+            elif fmag >= p.max_force or getattr(deviation_event, "kind", "") == "high_force":
+                # the controller's own force stop (same threshold, checked at its loop rate)
+                fmag = max(fmag, float(getattr(deviation_event, "value", 0.0) or 0.0))
                 event = (Outcome.HIGH_FORCE, f"force {fmag:.2f} N >= {p.max_force} N")
             elif deviated:
                 self._deviation = deviation_event
@@ -454,7 +457,8 @@ class GlanceMachine:
             self._fast_until = float(now) + plan.duration
         return self._send(MotionRequest(pose[:3, 3].copy(), self._quat.copy(),
                                         p.descent_limits(speed), p.probe_stiffness,
-                                        p.probe_damping, p.probe_deviation_threshold, label), now)
+                                        p.probe_damping, p.probe_deviation_threshold, label,
+                                        max_contact_force=p.max_force), now)
 
     def _send(self, req: MotionRequest, now: float) -> MotionRequest:
         self._t_sent = float(now)

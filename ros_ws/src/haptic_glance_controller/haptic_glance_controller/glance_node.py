@@ -47,10 +47,11 @@ from .glance_machine import DEFAULTS, GlanceMachine, GlanceParams, GlanceRequest
 
 @dataclass
 class _Deviation:
-    """The controller's DEVIATION event as the machine expects it (value, threshold)."""
+    """A controller stop event as the machine expects it (value, threshold, kind)."""
 
     value: float
     threshold: float
+    kind: str = "deviation"  # deviation [m] | high_force [N]
 
 
 def _duration(seconds: float) -> Duration:
@@ -106,12 +107,24 @@ class GlanceControllerNode(Node):
         self._ctrl_state, self._ctrl_msg = msg.state, msg
 
     def _on_event(self, msg: ContactEvent) -> None:
-        if msg.type == ContactEvent.DEVIATION and msg.source != self.get_name():
+        if msg.source == self.get_name():
+            return
+        if msg.type == ContactEvent.DEVIATION:
             self._deviation = _Deviation(msg.value, msg.threshold)
+        elif msg.type == ContactEvent.HIGH_FORCE:
+            self._deviation = _Deviation(msg.value, msg.threshold, "high_force")
 
     def _on_tactile(self, msg: Image) -> None:
+        t = to_seconds(msg.header.stamp)
+        if t < self._now:  # the driver restarted: its old readings mean nothing now
+            with self._lock:
+                self._wrench, self._ctrl_msg = None, None
+                self._ctrl_state = ControllerState.IDLE
+                if self.machine.busy:
+                    self._act(self.machine.abort(self._now, Outcome.ERROR,
+                                                 "driver restarted during the glance"))
         self._last_rx = time.monotonic()
-        self._now = to_seconds(msg.header.stamp)
+        self._now = t
         with self._lock:
             if not self.machine.busy:
                 return
@@ -143,7 +156,8 @@ class GlanceControllerNode(Node):
             max_angular_acceleration=float(req.limits.max_angular_acceleration),
             joint_stiffness=[float(v) for v in req.stiffness],
             joint_damping=[float(v) for v in req.damping],
-            deviation_threshold=float(req.deviation_threshold))
+            deviation_threshold=float(req.deviation_threshold),
+            max_contact_force=float(req.max_contact_force))
         t.pose.header.frame_id = self.world_frame
         t.pose.pose = pose_to_msg(req.pos, req.quat)
         self.pub_target.publish(t)
@@ -174,8 +188,12 @@ class GlanceControllerNode(Node):
     def _on_execute(self, req: ExecuteGlance.Request,
                     res: ExecuteGlance.Response) -> ExecuteGlance.Response:
         wall0 = time.monotonic()
+        # A driver that just (re)started may still be in discovery: give it a moment.
+        while (self._last_rx is None or time.monotonic() - self._last_rx >= self.watchdog) \
+                and time.monotonic() - wall0 < 2 * self.watchdog:
+            time.sleep(0.02)
         with self._lock:
-            fresh = self._last_rx is not None and wall0 - self._last_rx < self.watchdog
+            fresh = self._last_rx is not None and time.monotonic() - self._last_rx < self.watchdog
             if not fresh and not self.machine.busy and self.machine.validate(
                     req.zone, req.x, req.phi) is None:
                 res.outcome = ExecuteGlance.Response.ERROR

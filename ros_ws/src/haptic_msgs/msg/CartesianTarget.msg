@@ -13,3 +13,6 @@ float64[] joint_stiffness           # [N m / rad] per joint for this motion ("so
 float64[] joint_damping             # [N m s / rad] per joint for this motion
 float64 deviation_threshold         # stop with a DEVIATION event when |desired - actual| tool
                                     # position exceeds this [m]; 0 for the default
+float64 max_contact_force           # stop with a HIGH_FORCE ContactEvent when the F/T force differs
+                                    # from its value at the start of this motion by more than
+                                    # this [N]; checked in the control loop; 0 = off

@@ -7,7 +7,7 @@ haptic_sim:
     real_time_factor: 0.0       # 0: as fast as possible; 1.0: the real robot's pace
     lockstep: false             # true: physics advances one state period per joint command
                                 # (reproducible: same seed + commands -> same data)
-    lockstep_republish_period: 0.2   # [s wall] re-publish the held state while waiting
+    lockstep_republish_period: 0.1   # [s wall] re-publish the held state while waiting
     state_rate: 250.0           # [Hz sim time] /clock, joint_states, ft_sensor/wrench (FRI 4 ms)
     tactile_rate: 250.0         # [Hz sim time] tactile/image; a divisor of state_rate
     world_frame: world

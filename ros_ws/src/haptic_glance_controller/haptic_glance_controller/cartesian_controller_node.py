@@ -158,8 +158,11 @@ class CartesianControllerNode(Node):
             limit = float(msg.max_contact_force)
             if not (math.isfinite(limit) and limit >= 0.0):
                 raise ValueError(f"max_contact_force must be >= 0, got {limit}")
-            if limit > 0.0 and self._force_limit == 0.0:
-                self._force_tare = self._force  # F/T at the start of the probing motion
+            # Tare at the first probing target after a non-probing one: a probing sequence
+            # (fast then slow descent) keeps one tare, so a target that follows a force stop
+            # stops again at once instead of re-taring with the contact force included.
+            if limit > 0.0 and self._last_force_limit == 0.0:
+                self._force_tare = self._force
             self._force_limit = self._last_force_limit = limit
         except ValueError as exc:
             self.get_logger().error(f"target rejected: {exc}")

@@ -42,7 +42,14 @@ from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Image
 from std_srvs.srv import Trigger
 
-from .glance_machine import DEFAULTS, GlanceMachine, GlanceParams, GlanceRequestError, Outcome
+from .glance_machine import (
+    DEFAULTS,
+    GlanceMachine,
+    GlanceParams,
+    GlanceRequestError,
+    Outcome,
+    Phase,
+)
 
 
 @dataclass
@@ -82,6 +89,7 @@ class GlanceControllerNode(Node):
         self._finished = threading.Event()
         self._result = None
         self._request = ("", 0.0, 0.0)
+        self._sent: list[float] | None = None  # position of the last target sent (world)
 
         self.pub_target = self.create_publisher(CartesianTarget, "target", 10)
         self.pub_state = self.create_publisher(GlanceState, "glance/state", 10)
@@ -131,12 +139,33 @@ class GlanceControllerNode(Node):
             img = msg_to_image(msg)
             w = self._wrench.wrench.force if self._wrench is not None else None
             force = np.array([w.x, w.y, w.z]) if w is not None else None
-            action = self.machine.on_tick(self._now, self._ctrl_state, float(img.max()), force,
-                                          self._deviation)
+            event = self._deviation
+            if (event is not None and event.kind == "high_force"
+                    and self.machine.phase != Phase.GO_DOWN):
+                event = None  # the controller's late report of the stop that ended Go Down
+            action = self.machine.on_tick(self._now, self._acknowledged_state(),
+                                          float(img.max()), force, event)
             self._deviation = None
             if action.capture:
                 self._captured = (msg, self._wrench, self._ctrl_msg)
             self._act(action)
+
+    def _acknowledged_state(self) -> int:
+        """The controller's state, but REACHED/STOPPED only once it reports our last target.
+
+        controller/state arrives on its own topic, a few lockstep cycles behind; a REACHED or
+        STOPPED of the previous motion (a zero-length move reaches at once and may never show
+        MOVING) must not end the phase that just sent a new target.
+        """
+        state, msg = self._ctrl_state, self._ctrl_msg
+        if state in (ControllerState.REACHED, ControllerState.STOPPED) and self._sent is not None:
+            if msg is None:
+                return ControllerState.MOVING
+            tp = msg.target_pose.position
+            if max(abs(tp.x - self._sent[0]), abs(tp.y - self._sent[1]),
+                   abs(tp.z - self._sent[2])) > 1e-6:
+                return ControllerState.MOVING
+        return state
 
     def _on_watchdog(self) -> None:
         with self._lock:
@@ -160,6 +189,7 @@ class GlanceControllerNode(Node):
             max_contact_force=float(req.max_contact_force))
         t.pose.header.frame_id = self.world_frame
         t.pose.pose = pose_to_msg(req.pos, req.quat)
+        self._sent = [float(v) for v in req.pos]
         self.pub_target.publish(t)
 
     def _act(self, action) -> None:

@@ -119,6 +119,16 @@ class CartesianControllerNode(Node):
                 self._publish_deviation(cmd.event)
         if self.ctrl.state != self._last_state:
             self._publish_state()
+        else:
+            self._publish_pose()
+
+    def _publish_pose(self) -> None:
+        """The measured tool pose every cycle (the glance records it at its event)."""
+        st = self.ctrl.status()
+        if st.actual_pos is not None:
+            pose = PoseStamped(pose=pose_to_msg(st.actual_pos, st.actual_quat))
+            pose.header.frame_id, pose.header.stamp = self.world_frame, self._stamp
+            self.pub_pose.publish(pose)
 
     def _on_wrench(self, msg: WrenchStamped) -> None:
         f = msg.wrench.force
@@ -204,10 +214,7 @@ class CartesianControllerNode(Node):
             if p is not None:
                 setattr(msg, field, pose_to_msg(p, q))
         self.pub_state.publish(msg)
-        if st.actual_pos is not None:
-            pose = PoseStamped(pose=msg.actual_pose)
-            pose.header = msg.header
-            self.pub_pose.publish(pose)
+        self._publish_pose()
 
     def _publish_deviation(self, ev) -> None:
         msg = ContactEvent(type=ContactEvent.DEVIATION, source=self.get_name(),

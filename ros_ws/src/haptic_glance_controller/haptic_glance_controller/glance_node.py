@@ -79,11 +79,12 @@ class GlanceControllerNode(Node):
         self.machine = GlanceMachine(GlanceParams.from_dict(params), zones)
         self._ctrl_state = ControllerState.IDLE
         self._ctrl_msg: ControllerState | None = None
+        self._pose: PoseStamped | None = None  # measured tool pose, every control cycle
         self._wrench: WrenchStamped | None = None
         self._deviation: _Deviation | None = None
         self._last_rx: float | None = None
         self._now = 0.0
-        self._captured: tuple[Image, WrenchStamped | None, ControllerState | None] | None = None
+        self._captured: tuple[Image, WrenchStamped | None, PoseStamped | None] | None = None
 
         self._lock = threading.Lock()  # machine and latest readings: io thread vs service
         self._finished = threading.Event()
@@ -101,6 +102,8 @@ class GlanceControllerNode(Node):
         io.create_subscription(WrenchStamped, "ft_sensor/wrench",
                                lambda m: setattr(self, "_wrench", m), qos_profile_sensor_data)
         io.create_subscription(ControllerState, "controller/state", self._on_ctrl_state, 10)
+        io.create_subscription(PoseStamped, "current_pose",
+                               lambda m: setattr(self, "_pose", m), qos_profile_sensor_data)
         io.create_subscription(ContactEvent, "contact_events", self._on_event, 10)
         self.stop_client = io.create_client(Trigger, "controller/stop")
         group = ReentrantCallbackGroup()
@@ -147,7 +150,7 @@ class GlanceControllerNode(Node):
                                           float(img.max()), force, event)
             self._deviation = None
             if action.capture:
-                self._captured = (msg, self._wrench, self._ctrl_msg)
+                self._captured = (msg, self._wrench, self._pose)
             self._act(action)
 
     def _acknowledged_state(self) -> int:
@@ -262,13 +265,13 @@ class GlanceControllerNode(Node):
         res.go_up_duration = _duration(r.go_up_duration)
         res.wall_time = wall
         if self._captured is not None:
-            image, wrench, ctrl = self._captured
+            image, wrench, pose = self._captured
             if r.outcome == Outcome.SUCCESS:
                 res.pressure = image
             if wrench is not None:
                 res.wrench = wrench
-            if ctrl is not None:
-                res.sensor_pose = PoseStamped(header=ctrl.header, pose=ctrl.actual_pose)
+            if pose is not None:
+                res.sensor_pose = pose
         if r.outcome != Outcome.SUCCESS and math.isfinite(r.event_force):
             kind = {Outcome.HIGH_FORCE: ContactEvent.HIGH_FORCE,
                     Outcome.DEVIATION: ContactEvent.DEVIATION}.get(Outcome(r.outcome))
@@ -284,11 +287,11 @@ class GlanceControllerNode(Node):
         msg.header.stamp = self._stamp(self._now)
         msg.header.frame_id = self.world_frame
         if self._captured is not None:
-            _, wrench, ctrl = self._captured
+            _, wrench, pose = self._captured
             if wrench is not None:
                 msg.wrench = wrench.wrench
-            if ctrl is not None:
-                msg.sensor_pose = ctrl.actual_pose
+            if pose is not None:
+                msg.sensor_pose = pose.pose
         self.pub_event.publish(msg)
 
 

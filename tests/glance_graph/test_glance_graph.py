@@ -137,3 +137,13 @@ def test_killing_the_sim_mid_glance_errors_fast_and_a_restart_recovers(stack):
         if not (res.outcome == R.ERROR and "no tactile data" in res.message):
             break
     assert res.outcome == R.SUCCESS, res.message
+
+
+def test_a_missing_controller_gets_a_clear_error(ros_graph):
+    ros_graph.start("haptic_sim", "haptic_sim", "sim_node",
+                    params=[_share("haptic_sim", "config/sim.yaml")], parameters={"lockstep": True})
+    ros_graph.start("glance_controller", "haptic_glance_controller", "glance_node",
+                    params=[_share("haptic_glance_controller", "config/glance_controller.yaml")])
+    glance = ros_graph.client(ExecuteGlance, "execute_glance", timeout=30)
+    res = ros_graph.call(glance, ExecuteGlance.Request(zone="zone_1", x=0.0, phi=0.0))
+    assert res.outcome == R.ERROR and "no Cartesian controller" in res.message

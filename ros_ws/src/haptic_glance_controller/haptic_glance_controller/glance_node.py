@@ -221,10 +221,20 @@ class GlanceControllerNode(Node):
     def _on_execute(self, req: ExecuteGlance.Request,
                     res: ExecuteGlance.Response) -> ExecuteGlance.Response:
         wall0 = time.monotonic()
-        # A driver that just (re)started may still be in discovery: give it a moment.
-        while (self._last_rx is None or time.monotonic() - self._last_rx >= self.watchdog) \
-                and time.monotonic() - wall0 < 2 * self.watchdog:
+        # A driver or controller that just (re)started may still be in discovery: give it a
+        # moment (a target published before the controller matched would be lost, and a
+        # lockstep sim would then wait forever for commands).
+        def ready() -> bool:
+            fresh = self._last_rx is not None and time.monotonic() - self._last_rx < self.watchdog
+            return fresh and self.pub_target.get_subscription_count() > 0
+
+        while not ready() and time.monotonic() - wall0 < 2 * self.watchdog:
             time.sleep(0.02)
+        if self.pub_target.get_subscription_count() == 0 and self.machine.validate(
+                req.zone, req.x, req.phi) is None and not self.machine.busy:
+            res.outcome = ExecuteGlance.Response.ERROR
+            res.message = "no Cartesian controller subscribes to 'target': is it running?"
+            return res
         with self._lock:
             fresh = self._last_rx is not None and time.monotonic() - self._last_rx < self.watchdog
             if not fresh and not self.machine.busy and self.machine.validate(

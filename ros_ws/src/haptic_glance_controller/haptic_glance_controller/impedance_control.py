@@ -43,6 +43,7 @@ from enum import IntEnum
 from typing import Any
 
 import numpy as np
+from haptic_sim.impedance import finite_vector
 from haptic_sim.kinematics import Kinematics, orientation_error
 
 from .trajectory import DEFAULTS as LIMIT_DEFAULTS
@@ -98,14 +99,6 @@ class State(IntEnum):
     ERROR = 4
 
 
-def _vec(name: str, value: Sequence[float] | np.ndarray, n: int) -> np.ndarray:
-    arr = np.array(value, dtype=float)
-    if arr.shape != (n,):
-        raise ValueError(f"{name} must have shape ({n},), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite, got {arr.tolist()}")
-    return arr
-
 
 def _positive(name: str, value: float, allow_zero: bool = False) -> float:
     v = float(value)
@@ -141,7 +134,7 @@ class ControllerParams:
     def __post_init__(self) -> None:
         n = len(self.stiffness)
         for name in ("stiffness", "damping", "max_stiffness", "max_damping"):
-            arr = _vec(name, getattr(self, name), n)
+            arr = finite_vector(name, getattr(self, name), n)
             if (arr < 0).any():
                 raise ValueError(f"{name} must be >= 0, got {arr.tolist()}")
             object.__setattr__(self, name, tuple(arr.tolist()))
@@ -303,9 +296,9 @@ class CartesianImpedanceController:
         if not isinstance(lim, MotionLimits):
             raise ValueError(f"limits must be MotionLimits, got {type(lim).__name__}")
         k = np.array(p.stiffness) if stiffness is None or len(stiffness) == 0 \
-            else _vec("stiffness", stiffness, n)
+            else finite_vector("stiffness", stiffness, n)
         d = np.array(p.damping) if damping is None or len(damping) == 0 \
-            else _vec("damping", damping, n)
+            else finite_vector("damping", damping, n)
         for name, v, vmax in (("stiffness", k, p.max_stiffness), ("damping", d, p.max_damping)):
             if (v < 0).any() or (v > np.array(vmax)).any():
                 raise ValueError(f"{name} must be in [0, {list(vmax)}], got {v.tolist()}")
@@ -347,7 +340,7 @@ class CartesianImpedanceController:
         """One control cycle: the command to send, or None (IDLE / ERROR: send nothing)."""
         p = self.params
         try:
-            q = _vec("measured joint state", q_measured, self.kin.n)
+            q = finite_vector("measured joint state", q_measured, self.kin.n)
         except ValueError as exc:
             self._error(str(exc))
             return None

@@ -23,8 +23,9 @@ def impedance_torque(q_cmd: np.ndarray, q: np.ndarray, qdot: np.ndarray, stiffne
     return np.clip(tau, -tau_max, tau_max)
 
 
-def _vector(name: str, value: Sequence[float] | np.ndarray, n: int) -> np.ndarray:
-    arr = np.asarray(value, dtype=float)
+def finite_vector(name: str, value: Sequence[float] | np.ndarray, n: int) -> np.ndarray:
+    """A checked float copy of `value`: shape (n,), all finite; ValueError naming `name`."""
+    arr = np.array(value, dtype=float)
     if arr.shape != (n,):
         raise ValueError(f"{name} must have shape ({n},), got {arr.shape}")
     if not np.all(np.isfinite(arr)):
@@ -40,11 +41,11 @@ class JointImpedance:
                  max_stiffness: Sequence[float], max_damping: Sequence[float],
                  q_cmd: Sequence[float]) -> None:
         self.n = len(q_min)
-        self.q_min = _vector("q_min", q_min, self.n)
-        self.q_max = _vector("q_max", q_max, self.n)
-        self.tau_max = _vector("tau_max", tau_max, self.n)
-        self.max_stiffness = _vector("max_stiffness", max_stiffness, self.n)
-        self.max_damping = _vector("max_damping", max_damping, self.n)
+        self.q_min = finite_vector("q_min", q_min, self.n)
+        self.q_max = finite_vector("q_max", q_max, self.n)
+        self.tau_max = finite_vector("tau_max", tau_max, self.n)
+        self.max_stiffness = finite_vector("max_stiffness", max_stiffness, self.n)
+        self.max_damping = finite_vector("max_damping", max_damping, self.n)
         self.q_cmd = np.zeros(self.n)
         self.stiffness = np.zeros(self.n)
         self.damping = np.zeros(self.n)
@@ -59,9 +60,10 @@ class JointImpedance:
         Raises ValueError (changing nothing) on wrong shape, non-finite values, negative gains,
         or gains above the configured maxima (which keep the explicit 1 kHz law stable).
         """
-        q = _vector("q_target", q_cmd, self.n)
-        k = self.stiffness.copy() if stiffness is None else _vector("stiffness", stiffness, self.n)
-        d = self.damping.copy() if damping is None else _vector("damping", damping, self.n)
+        q = finite_vector("q_target", q_cmd, self.n)
+        k = (self.stiffness.copy() if stiffness is None
+             else finite_vector("stiffness", stiffness, self.n))
+        d = self.damping.copy() if damping is None else finite_vector("damping", damping, self.n)
         for name, v, vmax in (("stiffness", k, self.max_stiffness),
                               ("damping", d, self.max_damping)):
             if (v < 0).any() or (v > vmax).any():

@@ -19,7 +19,7 @@ if TYPE_CHECKING:
     from haptic_sim.simulator import HapticSimulator
     from haptic_sim.world import WorldConfig
 
-from haptic_glance_controller.plain_loop import PERIOD, LoopResult, run_glance  # noqa: E402,F401
+
 
 
 @pytest.fixture(scope="session")

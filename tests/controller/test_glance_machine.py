@@ -8,7 +8,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import LoopResult, run_glance
 from haptic_glance_controller.glance_machine import (
     DEFAULTS,
     GlanceMachine,
@@ -19,6 +18,7 @@ from haptic_glance_controller.glance_machine import (
 )
 from haptic_glance_controller.impedance_control import CartesianImpedanceController
 from haptic_glance_controller.impedance_control import State as CS
+from haptic_glance_controller.plain_loop import LoopResult, run_glance
 from haptic_sim.kinematics import Kinematics
 from haptic_sim.simulator import HapticSimulator
 from haptic_sim.world import WorldConfig

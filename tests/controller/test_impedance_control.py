@@ -8,7 +8,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import PERIOD
 from haptic_glance_controller.impedance_control import (
     DEFAULTS,
     CartesianImpedanceController,
@@ -16,6 +15,7 @@ from haptic_glance_controller.impedance_control import (
     ControllerParams,
     State,
 )
+from haptic_glance_controller.plain_loop import PERIOD
 from haptic_glance_controller.trajectory import MotionLimits
 from haptic_sim.kinematics import Kinematics, mat_to_quat, zone_sensor_pose
 from haptic_sim.simulator import HapticSimulator

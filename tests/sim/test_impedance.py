@@ -41,7 +41,9 @@ def test_holds_last_command_and_none_keeps_gains() -> None:
     imp.set_command(np.full(N, 0.3))
     np.testing.assert_allclose(imp.stiffness, 120.0)
     np.testing.assert_allclose(imp.damping, 5.0)
-    tau = imp.torque(np.zeros(N), np.full(N, 0.1), np.ones(N))
+    np.testing.assert_allclose(imp.q_cmd, 0.3)
+    tau = impedance_torque(imp.q_cmd, np.zeros(N), np.full(N, 0.1), imp.stiffness, imp.damping,
+                           np.ones(N), imp.q_min, imp.q_max, imp.tau_max)
     np.testing.assert_allclose(tau, 120.0 * 0.3 - 5.0 * 0.1 + 1.0)
 
 

@@ -24,6 +24,7 @@ from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
+from haptic_sim.impedance import finite_vector
 
 DEFAULTS: dict[str, float] = {
     # m/s: a To Pos move of ~25 cm takes ~1.3 s; impedance tracking lag stays < 2 cm
@@ -82,21 +83,12 @@ class MotionLimits:
 
 def as_position(p: Sequence[float] | np.ndarray, name: str = "position") -> np.ndarray:
     """Checked (3,) float copy of a position."""
-    arr = np.array(p, dtype=float)
-    if arr.shape != (3,):
-        raise ValueError(f"{name} must have shape (3,), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite, got {arr.tolist()}")
-    return arr
+    return finite_vector(name, p, 3)
 
 
 def as_unit_quat(q: Sequence[float] | np.ndarray, name: str = "quaternion") -> np.ndarray:
     """Checked unit quaternion (w, x, y, z): normalised if within 1e-3 of unit norm."""
-    arr = np.array(q, dtype=float)
-    if arr.shape != (4,):
-        raise ValueError(f"{name} must have shape (4,) (w, x, y, z), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite, got {arr.tolist()}")
+    arr = finite_vector(f"{name} (w, x, y, z)", q, 4)
     norm = float(np.linalg.norm(arr))
     if abs(norm - 1.0) > QUAT_NORM_TOLERANCE:
         raise ValueError(f"{name} must be a unit quaternion, got norm {norm:.6g}")

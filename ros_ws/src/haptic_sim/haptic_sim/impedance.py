@@ -34,7 +34,8 @@ def finite_vector(name: str, value: Sequence[float] | np.ndarray, n: int) -> np.
 
 
 class JointImpedance:
-    """Holds the last joint-impedance command and evaluates the law for a state."""
+    """Holds the last validated joint-impedance command (the law itself runs in MuJoCo;
+    impedance_torque is its reference, used by the tests)."""
 
     def __init__(self, q_min: Sequence[float], q_max: Sequence[float], tau_max: Sequence[float],
                  stiffness: Sequence[float], damping: Sequence[float],
@@ -76,8 +77,3 @@ class JointImpedance:
         """Store a new command; targets outside the joint limits are clamped when applied."""
         q, k, d = self.validate(q_cmd, stiffness, damping)
         self.q_cmd, self.stiffness, self.damping = q, k, d
-
-    def torque(self, q: np.ndarray, qdot: np.ndarray, bias: np.ndarray) -> np.ndarray:
-        """Torque for the current state from the last command."""
-        return impedance_torque(self.q_cmd, q, qdot, self.stiffness, self.damping, bias,
-                                self.q_min, self.q_max, self.tau_max)

@@ -129,7 +129,7 @@ class GlanceControllerNode(Node):
         t = to_seconds(msg.header.stamp)
         if t < self._now:  # the driver restarted: its old readings mean nothing now
             with self._lock:
-                self._wrench, self._ctrl_msg = None, None
+                self._wrench, self._ctrl_msg, self._pose = None, None, None
                 self._ctrl_state = ControllerState.IDLE
                 if self.machine.busy:
                     self._act(self.machine.abort(self._now, Outcome.ERROR,
@@ -224,9 +224,12 @@ class GlanceControllerNode(Node):
         # A driver or controller that just (re)started may still be in discovery: give it a
         # moment (a target published before the controller matched would be lost, and a
         # lockstep sim would then wait forever for commands).
+        # The controller publishes current_pose only once it has joint states: a target sent
+        # before that is rejected, and a lockstep sim then never advances.
         def ready() -> bool:
             fresh = self._last_rx is not None and time.monotonic() - self._last_rx < self.watchdog
-            return fresh and self.pub_target.get_subscription_count() > 0
+            return (fresh and self.pub_target.get_subscription_count() > 0
+                    and self._pose is not None)
 
         while not ready() and time.monotonic() - wall0 < 2 * self.watchdog:
             time.sleep(0.02)
@@ -234,6 +237,12 @@ class GlanceControllerNode(Node):
                 req.zone, req.x, req.phi) is None and not self.machine.busy:
             res.outcome = ExecuteGlance.Response.ERROR
             res.message = "no Cartesian controller subscribes to 'target': is it running?"
+            return res
+        if self._pose is None and self.machine.validate(
+                req.zone, req.x, req.phi) is None and not self.machine.busy:
+            res.outcome = ExecuteGlance.Response.ERROR
+            res.message = ("the Cartesian controller reports no pose: does it receive "
+                           "joint_states?")
             return res
         with self._lock:
             fresh = self._last_rx is not None and time.monotonic() - self._last_rx < self.watchdog

@@ -7,9 +7,7 @@ kernel drops the lock if the test process dies.
 
 from __future__ import annotations
 
-import fcntl
 import os
-import random
 import subprocess
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -17,7 +15,7 @@ from pathlib import Path
 
 import rclpy
 from haptic_bringup.processes import (
-    MAX_DOMAIN_ID,
+    DomainLease,
     resolve_executable,
     ros_args,
     spawn,
@@ -26,30 +24,6 @@ from haptic_bringup.processes import (
 )
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-
-LOCK_DIR = Path(os.environ.get("HAPTIC_GLANCE_LOCK_DIR", "/tmp/haptic_glance_domains"))
-
-
-class DomainLease:
-    """An exclusive ROS_DOMAIN_ID (1..232) for this process until released."""
-
-    def __init__(self) -> None:
-        LOCK_DIR.mkdir(parents=True, exist_ok=True)
-        ids = list(range(1, MAX_DOMAIN_ID + 1))
-        random.Random(os.getpid() ^ time.monotonic_ns()).shuffle(ids)
-        for domain_id in ids:
-            fd = os.open(LOCK_DIR / f"{domain_id}.lock", os.O_CREAT | os.O_RDWR, 0o666)
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                os.close(fd)
-                continue
-            self.domain_id, self._fd = domain_id, fd
-            return
-        raise RuntimeError("all ROS domain ids 1..232 are leased on this host")
-
-    def release(self) -> None:
-        os.close(self._fd)
 
 
 class RosGraph:

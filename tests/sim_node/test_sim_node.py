@@ -7,7 +7,9 @@ import time
 
 import numpy as np
 import pytest
+import yaml
 from geometry_msgs.msg import WrenchStamped
+from haptic_bringup.graph_spec import share_dir
 from haptic_msgs.msg import JointImpedanceCommand
 from haptic_msgs.srv import GetSimInfo, PlaceObject, ResetSim
 from haptic_sim.kinematics import Kinematics, zone_sensor_pose
@@ -19,6 +21,9 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Image, JointState
 
 CONFIG = WorldConfig.load()
+SIM_PARAMS = yaml.safe_load(
+    (share_dir("haptic_sim") / "config" / "sim.yaml").read_text())["haptic_sim"]["ros__parameters"]
+STATE_PERIOD = 1.0 / SIM_PARAMS["state_rate"]  # s of sim time per lockstep command
 KIN = Kinematics.from_description()
 
 
@@ -227,7 +232,7 @@ def lockstep_run(ros_graph, name: str, n: int = 25) -> np.ndarray:
     for k in range(n):
         q = home + 0.02 * math.sin(0.3 * k) * np.ones(7)
         pub.publish(JointImpedanceCommand(position=q.tolist()))
-        t = round((k + 1) * 0.004, 6)
+        t = round((k + 1) * STATE_PERIOD, 6)
         ros_graph.spin_until(lambda t=t: any(abs(s - t) < 1e-9 for s in states), 20, f"t={t}")
     ros_graph.stop(name)
     node.destroy_subscription(sub)

@@ -3,7 +3,7 @@ from glob import glob
 from setuptools import find_packages, setup
 
 PACKAGE = "ham_agent"
-DATA_DIRS = ['config']
+DATA_DIRS = ['config', 'data', 'models']
 
 setup(
     name=PACKAGE,
@@ -22,6 +22,8 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
+            "collect_dataset = ham_agent.collect:main",
+            "dataset_collector = ham_agent.collector_node:main",
         ],
     },
 )

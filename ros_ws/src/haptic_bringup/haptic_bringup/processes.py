@@ -7,9 +7,12 @@ There is no `ros2 run` with PyPI wheels, so executables are resolved the way it 
 from __future__ import annotations
 
 import ctypes
+import fcntl
 import os
+import random
 import signal
 import subprocess
+import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -111,7 +114,6 @@ def stop(procs: Sequence[subprocess.Popen], grace_s: float = 5.0, term_s: float 
 
     Signals go to each child's whole process group, so grandchildren go too.
     """
-    import time
 
     live = [p for p in procs if p.poll() is None]
     for sig, wait_s in ((signal.SIGINT, grace_s), (signal.SIGTERM, term_s), (signal.SIGKILL, 2.0)):
@@ -130,3 +132,29 @@ def stop(procs: Sequence[subprocess.Popen], grace_s: float = 5.0, term_s: float 
         except subprocess.TimeoutExpired:
             pass
         _signal_group(p, signal.SIGKILL)
+
+
+LOCK_DIR = Path(os.environ.get("HAPTIC_GLANCE_LOCK_DIR", "/tmp/haptic_glance_domains"))
+
+
+class DomainLease:
+    """An exclusive ROS_DOMAIN_ID (1..232) for this process until released (a flock, so a
+    crashed holder frees it): parallel test runs and collectors never share a domain."""
+
+    def __init__(self) -> None:
+        LOCK_DIR.mkdir(parents=True, exist_ok=True)
+        ids = list(range(1, MAX_DOMAIN_ID + 1))
+        random.Random(os.getpid() ^ time.monotonic_ns()).shuffle(ids)
+        for domain_id in ids:
+            fd = os.open(LOCK_DIR / f"{domain_id}.lock", os.O_CREAT | os.O_RDWR, 0o666)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                os.close(fd)
+                continue
+            self.domain_id, self._fd = domain_id, fd
+            return
+        raise RuntimeError("all ROS domain ids 1..232 are leased on this host")
+
+    def release(self) -> None:
+        os.close(self._fd)

@@ -3,7 +3,7 @@
 # controller/state + current_pose), watchdog_timeout (s wall without joint states -> ERROR).
 cartesian_impedance_controller:
   ros__parameters:
-    control_period: 0.004
+    control_period: 0.008
     stiffness: [300.0, 300.0, 150.0, 150.0, 60.0, 40.0, 20.0]
     damping: [20.0, 20.0, 10.0, 10.0, 4.0, 3.0, 1.5]
     max_stiffness: [5000.0, 5000.0, 5000.0, 5000.0, 2000.0, 2000.0, 2000.0]

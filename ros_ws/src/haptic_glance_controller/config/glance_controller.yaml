@@ -5,7 +5,7 @@ glance_controller:
     approach_height: 0.1
     settle_time: 0.1
     fast_speed: 0.05
-    slow_speed: 0.02
+    slow_speed: 0.03
     descent_acceleration: 0.5
     slow_clearance: 0.015
     max_object_height: 0.06
@@ -22,7 +22,7 @@ glance_controller:
     lift_linear_velocity: 0.1
     lift_linear_acceleration: 0.5
     move_stiffness: [300.0, 300.0, 150.0, 150.0, 60.0, 40.0, 20.0]
-    move_damping: [20.0, 20.0, 10.0, 10.0, 4.0, 3.0, 1.5]
+    move_damping: [30.0, 30.0, 15.0, 15.0, 6.0, 4.5, 2.25]
     probe_stiffness: [120.0, 120.0, 60.0, 60.0, 24.0, 16.0, 8.0]
     probe_damping: [12.6, 12.6, 6.3, 6.3, 2.5, 1.9, 0.95]
     to_pos_timeout: 6.0

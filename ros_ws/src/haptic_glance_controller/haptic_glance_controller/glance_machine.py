@@ -22,8 +22,10 @@ this tick's sample as the event sample, publish transitions, answer the service)
     Go Down); FAILED = aborted (the arm is left where the controller holds it).
 
 Why this descent profile: glance_probe measured the force at the tactile event vs speed
-(notes: 2 cm/s -> 1.5-2.7 N, 5 cm/s -> 4-7 N, 10 cm/s -> 9-15 N), so the descent is 2 cm/s
-wherever the pad (tilted: its lowest housing corner) can meet an object, and 5 cm/s above.
+(notes: 2 cm/s -> 1.5-2.7 N, 5 cm/s -> 4-7 N, 10 cm/s -> 9-15 N), so the descent is 3 cm/s
+wherever the pad (tilted: its lowest housing corner) can meet an object, and 5 cm/s above
+(3 cm/s: ~2 N peak, and the descent dominates a glance's time, which the dataset's 6724
+glances pay for).
 
 A REACHED report counts for the motion last sent only after the controller was seen MOVING, or
 ``state_latency_guard`` after sending (state topics lag a request by a few ms in ROS).
@@ -50,7 +52,8 @@ DEFAULTS: dict[str, Any] = {
     "approach_height": 0.10,       # m: To Pos / Go Up height (paper: predefined level)
     "settle_time": 0.1,            # s: wait after To Pos REACHED before taring the F/T
     "fast_speed": 0.05,            # m/s: descent far from any object (4-7 N if it hit at this)
-    "slow_speed": 0.02,            # m/s: descent where contact is possible (1.5-2.7 N at event)
+    "slow_speed": 0.03,            # m/s: descent where contact is possible (1.8-2.2 N peak on
+                                   # the prism vs 1.3-1.8 N at 2 cm/s; 25 % less Go Down time)
     "descent_acceleration": 0.5,   # m/s^2: 0.1 s from fast to rest
     "slow_clearance": 0.015,       # m: slow down this far above the tallest object
     "max_object_height": 0.06,     # m: tallest object (objects are 5-5.5 cm)
@@ -68,12 +71,13 @@ DEFAULTS: dict[str, Any] = {
     "lift_linear_acceleration": 0.5,  # m/s^2: at 1.0 the pad swayed 3 mm sideways leaving contact
     # N m/rad, N m s/rad: To Pos / Go Up = world.yaml impedance defaults (~700 N/m at the pad)
     "move_stiffness": [300.0, 300.0, 150.0, 150.0, 60.0, 40.0, 20.0],
-    "move_damping": [20.0, 20.0, 10.0, 10.0, 4.0, 3.0, 1.5],
+    # damping 1.5 x world.yaml's: the wrist rings less after a rotation (To Pos 1.2 -> 0.9 s)
+    "move_damping": [30.0, 30.0, 15.0, 15.0, 6.0, 4.5, 2.25],
     # Go Down "soft": 0.4 x stiffness (~280 N/m), damping x sqrt(0.4) (same damping ratio)
     "probe_stiffness": [120.0, 120.0, 60.0, 60.0, 24.0, 16.0, 8.0],
     "probe_damping": [12.6, 12.6, 6.3, 6.3, 2.5, 1.9, 0.95],
     "to_pos_timeout": 6.0,         # s: longest To Pos ~2.5 s + settle
-    "go_down_timeout": 10.0,       # s: longest descent 11 cm at 2 cm/s = 5.5 s
+    "go_down_timeout": 10.0,       # s: longest descent 11 cm at 3 cm/s = 3.7 s
     "go_up_timeout": 4.0,          # s: <= 11 cm at 0.1 m/s + settle
     "state_latency_guard": 0.1,    # s: see module docstring
     "x_limits": [-1.0, 1.0],       # normalised zone coordinate

@@ -1,6 +1,6 @@
 """Per-cycle logic of the Cartesian-impedance controller node, without ROS.
 
-Each control cycle (default 4 ms, the sim's 250 Hz joint-state rate) the node calls
+Each control cycle (default 8 ms, the sim's 125 Hz joint-state rate) the node calls
 ``update(q_measured, t_measured, now)``: the controller samples the Cartesian trajectory of the
 current motion, solves damped-least-squares IK warm-started from the last solution (one
 robot description, ``haptic_sim.kinematics``) and returns the joint-impedance command to send
@@ -50,8 +50,9 @@ from .trajectory import DEFAULTS as LIMIT_DEFAULTS
 from .trajectory import CartesianTrajectory, MotionLimits, as_position, as_unit_quat
 
 DEFAULTS: dict[str, Any] = {
-    # s: the sim publishes joint states at 250 Hz (every 4 ms of sim time)
-    "control_period": 0.004,
+    # s: the sim publishes joint states at 125 Hz (every 8 ms of sim time; FRI allows 1-100 ms,
+    # and each cycle costs ~2 ms of CPU across the graph's Python nodes)
+    "control_period": 0.008,
     # N m/rad per joint: world.yaml impedance.stiffness (~700 N/m Cartesian at the pad)
     "stiffness": [300.0, 300.0, 150.0, 150.0, 60.0, 40.0, 20.0],
     # N m s/rad per joint: world.yaml impedance.damping
@@ -76,7 +77,7 @@ DEFAULTS: dict[str, Any] = {
     "restart_orientation_tolerance": 0.05,
     # m/s: and the tool slower than this (the arm rings a few mm at ~2 Hz after a fast stop)
     "reach_velocity_tolerance": 0.01,
-    # s: joint state older than this -> ERROR, no commands (25 periods at 250 Hz)
+    # s: joint state older than this -> ERROR, no commands (12 periods at 125 Hz)
     "state_timeout": 0.1,
     # send q_des + (D/K) qdot_des: cancels the lag D qdot / K of a moving joint-impedance
     # spring (~17 mm at 0.25 m/s without it); deviation is still measured against q_des

@@ -10,13 +10,15 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .impedance_control import DEFAULTS as _CONTROL
+
 if TYPE_CHECKING:
     from haptic_sim.simulator import HapticSimulator
 
     from .glance_machine import GlanceMachine, GlanceResult
     from .impedance_control import CartesianImpedanceController
 
-PERIOD = 0.004  # s: the sim node's joint-state period
+PERIOD = float(_CONTROL["control_period"])  # s: the sim node's joint-state period (sim.yaml)
 
 
 @dataclass

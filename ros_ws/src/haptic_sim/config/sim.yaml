@@ -8,8 +8,8 @@ haptic_sim:
     lockstep: false             # true: physics advances one state period per joint command
                                 # (reproducible: same seed + commands -> same data)
     lockstep_republish_period: 0.1   # [s wall] re-publish the held state while waiting
-    state_rate: 250.0           # [Hz sim time] /clock, joint_states, ft_sensor/wrench (FRI 4 ms)
-    tactile_rate: 250.0         # [Hz sim time] tactile/image; a divisor of state_rate
+    state_rate: 125.0           # [Hz sim time] /clock, joint_states, ft_sensor/wrench (FRI 8 ms)
+    tactile_rate: 125.0         # [Hz sim time] tactile/image; a divisor of state_rate
     world_frame: world
     ft_frame: ft_sensor
     tactile_frame: myrmex_sensor

@@ -136,7 +136,7 @@ glance:
   move_time: 1.0                        # min-jerk joint move to the approach pose
   settle_time: 0.2
   fast_speed: 0.05                      # descent speed far from any object
-  slow_speed: 0.02                      # descent speed near contact
+  slow_speed: 0.03                      # descent speed near contact
   slow_clearance: 0.015                 # switch to slow this far above the tallest object
   max_object_height: 0.06
   min_height: -0.01                     # give up below this (nothing touched)

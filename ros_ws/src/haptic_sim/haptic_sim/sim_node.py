@@ -47,7 +47,7 @@ class SimNode(Node):
         super().__init__("haptic_sim")
         p = {name: self.declare_parameter(name, default).value for name, default in (
             ("world_file", ""), ("seed", 0), ("real_time_factor", 0.0), ("lockstep", False),
-            ("state_rate", 250.0), ("tactile_rate", 250.0), ("lockstep_republish_period", 0.2),
+            ("state_rate", 125.0), ("tactile_rate", 125.0), ("lockstep_republish_period", 0.2),
             ("world_frame", "world"), ("ft_frame", "ft_sensor"),
             ("tactile_frame", "myrmex_sensor"),
         )}

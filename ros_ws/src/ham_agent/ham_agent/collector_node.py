@@ -1,0 +1,180 @@
+"""`dataset_collector`: records rows of the cached dataset through the graph.
+
+For each (object, x) row it is given it places the object with sim/place_object (simulation
+only; on a real robot the operator places it) and runs one glance per phi of the grid through
+execute_glance, in the paper's order, then writes the row as one part file (atomic). Rows whose
+part file exists are skipped, so a rerun continues where a killed run stopped.
+
+Progress goes to stdout as `PROGRESS <glances done>` lines for the `collect_dataset` driver.
+Exit codes: 0 done, 1 the graph failed (service missing, ERROR outcomes), 2 bad arguments.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from haptic_msgs.srv import ExecuteGlance, GetSimInfo, PlaceObject
+from haptic_sim.messages import msg_to_image, to_seconds
+from rclpy.node import Node
+
+from .dataset import DatasetError, DatasetSpec, Row, part_path, save_row
+
+R = ExecuteGlance.Response
+RETRIES = 2  # per glance, for outcomes that say nothing about the object (ERROR, BUSY)
+
+
+class GraphFailure(RuntimeError):
+    """The robot stack did not answer or kept failing: stop, keep what was recorded."""
+
+
+class Collector:
+    """Service clients and the row loop; `call` spins this node until a future completes."""
+
+    def __init__(self, node: Node, timeout: float) -> None:
+        self.node, self.timeout = node, timeout
+        self.glance = node.create_client(ExecuteGlance, "execute_glance")
+        self.place = node.create_client(PlaceObject, "sim/place_object")
+        self.info = node.create_client(GetSimInfo, "sim/info")
+        self.placed: tuple[str, str] | None = None
+
+    def wait(self, wait_s: float) -> None:
+        for client, name in ((self.glance, "execute_glance"), (self.place, "sim/place_object")):
+            if not client.wait_for_service(timeout_sec=wait_s):
+                raise GraphFailure(f"service '{name}' not available after {wait_s:g} s")
+
+    def call(self, client, request, timeout: float | None = None):
+        future = client.call_async(request)
+        deadline = time.monotonic() + (timeout or self.timeout)
+        while not future.done():
+            if time.monotonic() > deadline:
+                client.remove_pending_request(future)
+                raise GraphFailure(f"no answer from '{client.srv_name}' in "
+                                   f"{timeout or self.timeout:g} s")
+            rclpy.spin_once(self.node, timeout_sec=0.05)
+        return future.result()
+
+    def sim_info(self) -> dict:
+        if not self.info.wait_for_service(timeout_sec=5.0):
+            return {}
+        res = self.call(self.info, GetSimInfo.Request())
+        return {"description": res.description, "timestep": res.timestep,
+                "lockstep": bool(res.lockstep), "real_time_factor": res.real_time_factor}
+
+    def place_object(self, obj: str, zone: str) -> None:
+        if self.placed == (obj, zone):
+            return
+        res = self.call(self.place, PlaceObject.Request(object=obj, zone=zone))
+        if not res.success:
+            raise GraphFailure(f"placing {obj} in {zone} failed: {res.message}")
+        self.placed = (obj, zone)
+
+    def glance_once(self, zone: str, x: float, phi: float) -> ExecuteGlance.Response:
+        last = None
+        for _ in range(RETRIES + 1):
+            res = self.call(self.glance, ExecuteGlance.Request(zone=zone, x=x, phi=phi))
+            if res.outcome == R.INVALID:
+                raise DatasetError(f"the glance controller refuses grid pose x={x} phi={phi}: "
+                                   f"{res.message}")
+            if res.outcome not in (R.ERROR, R.BUSY):
+                return res
+            last = res
+            time.sleep(0.5)
+        raise GraphFailure(f"glance x={x:+.3f} phi={phi:+.3f} failed {RETRIES + 1} times: "
+                           f"{last.message}")
+
+    def record_row(self, spec: DatasetSpec, obj: int, ix: int, on_glance) -> Row:
+        t0 = time.monotonic()
+        self.place_object(spec.objects[obj], spec.zone)
+        row = Row.empty(obj, ix, len(spec.phi))
+        for ip, phi in enumerate(spec.phi):
+            res = self.glance_once(spec.zone, spec.x[ix], phi)
+            row.outcome[ip] = res.outcome
+            row.messages[ip] = res.message
+            if res.outcome == R.SUCCESS:
+                row.pressure[ip] = np.clip(msg_to_image(res.pressure), 0.0, 1.0)
+            f, t = res.wrench.wrench.force, res.wrench.wrench.torque
+            row.wrench[ip] = [f.x, f.y, f.z, t.x, t.y, t.z]
+            p, q = res.sensor_pose.pose.position, res.sensor_pose.pose.orientation
+            row.sensor_pose[ip] = [p.x, p.y, p.z, q.w, q.x, q.y, q.z]
+            row.peak_force[ip] = res.peak_force
+            row.sim_time[ip] = to_seconds(res.sensor_pose.header.stamp)
+            on_glance()
+        row.wall_time = time.monotonic() - t0
+        return row
+
+
+def parse_rows(text: str) -> list[tuple[int, int]]:
+    """'0:3,1:0' -> [(0, 3), (1, 0)] (object index : x index)."""
+    rows = []
+    for item in filter(None, text.split(",")):
+        o, _, i = item.partition(":")
+        rows.append((int(o), int(i)))
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="dataset_collector", description=__doc__.split("\n")[0])
+    parser.add_argument("--parts", required=True, help="directory of part files")
+    parser.add_argument("--config", default=None, help="dataset YAML (default: installed)")
+    parser.add_argument("--rows", default=None,
+                        help="rows to record as OBJ:IX,...; default: all of the grid")
+    parser.add_argument("--timeout", type=float, default=90.0, help="s per service call")
+    parser.add_argument("--wait", type=float, default=60.0, help="s to wait for the services")
+    args, ros_args = parser.parse_known_args(argv)
+    try:
+        spec = DatasetSpec.load(args.config)
+        rows = parse_rows(args.rows) if args.rows else spec.rows()
+        bad = [r for r in rows if r not in set(spec.rows())]
+        if bad:
+            raise DatasetError(f"rows {bad} are not on the grid {spec.shape}")
+    except (DatasetError, ValueError, OSError) as exc:
+        print(f"dataset_collector: error: {exc}", file=sys.stderr)
+        return 2
+    parts = Path(args.parts)
+    rclpy.init(args=ros_args)
+    node = Node("dataset_collector")
+    try:
+        col = Collector(node, args.timeout)
+        col.wait(args.wait)
+        info_path = parts / "sim_info.json"
+        if not info_path.exists():
+            parts.mkdir(parents=True, exist_ok=True)
+            info_path.write_text(json.dumps(col.sim_info(), indent=1))
+        done = 0
+
+        def on_glance() -> None:
+            nonlocal done
+            done += 1
+            print(f"PROGRESS {done}", flush=True)
+
+        for obj, ix in rows:
+            if part_path(parts, obj, ix).is_file():
+                continue
+            row = col.record_row(spec, obj, ix, on_glance)
+            save_row(parts, spec, row)
+            node.get_logger().info(
+                f"row {spec.objects[obj]} x={spec.x[ix]:+.2f}: "
+                f"{int((row.outcome == R.SUCCESS).sum())}/{len(spec.phi)} SUCCESS "
+                f"in {row.wall_time:.1f} s")
+    except GraphFailure as exc:
+        print(f"dataset_collector: {exc}", file=sys.stderr)
+        return 1
+    except DatasetError as exc:
+        print(f"dataset_collector: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -24,6 +24,8 @@ setup(
         "console_scripts": [
             "collect_dataset = ham_agent.collect:main",
             "dataset_collector = ham_agent.collector_node:main",
+            "dataset_atlas = ham_agent.atlas:main",
+            "ham_train = ham_agent.train:main",
         ],
     },
 )

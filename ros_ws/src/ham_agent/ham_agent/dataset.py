@@ -114,12 +114,9 @@ class DatasetSpec:
 
 
 def default_config_path() -> Path:
-    try:
-        from ament_index_python.packages import get_package_share_directory
+    from .paths import share_path
 
-        return Path(get_package_share_directory("ham_agent")) / "config" / "dataset.yaml"
-    except (ImportError, LookupError):
-        return Path(__file__).resolve().parents[1] / "config" / "dataset.yaml"
+    return share_path("config", "dataset.yaml")
 
 
 # --------------------------------------------------------------------------- part files

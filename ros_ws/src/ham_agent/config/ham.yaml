@@ -1,0 +1,36 @@
+# Haptic Attention Model: architecture, policy and training (defaults: the predecessor's,
+# fleer/Haptic-Attention-Model, and the paper). Read by ham_train / ham_eval / the agent node.
+model:
+  pressure_hidden: 64        # glimpse net: pressure (256, L1-normalised) -> 64 ReLU
+  pose_hidden: 64            # glimpse net: pose (x, phi / 0.3 pi) -> 64 ReLU
+  glimpse_hidden: 256        # concatenated -> 256 ReLU -> 256 ReLU
+  core_hidden: 256           # LSTM hidden state
+  classes: 4
+policy:
+  std: 0.15                  # fixed std of the Gaussian location policy (normalised units);
+                             # "learned": a sigmoid head as in the predecessor
+  out_of_range: clip         # clip | resample: sampled poses outside [-1, 1]
+  resample_tries: 10         # resample: then clip what is still outside
+training:
+  glances: 10
+  steps: 5000
+  batch_size: 64
+  # The predecessor's SGD (Nesterov 0.9, lr 8e-4) is selectable, but measured here it stayed
+  # near chance (0.25-0.66, oscillating) on the synthetic set after 800-1600 steps at lr
+  # 5e-5..4e-3, while Adam reached 98 % in 100 steps: the L1-normalised pressure input is
+  # ~1/256 per taxel, a scale a single SGD step size cannot serve next to the pose input.
+  optimizer: adam            # adam | sgd (Nesterov momentum) | rmsprop
+  lr: 1.0e-3                 # sgd: the predecessor's 8e-4
+  momentum: 0.9
+  lr_decay: 0.97             # x this every lr_decay_steps
+  lr_decay_steps: 200
+  lr_min: 1.0e-6
+  reinforce_weight: 1.0      # weight of the REINFORCE term (predecessor: location_weight)
+  baseline_weight: 1.0       # weight of the baseline MSE
+  loss_reduction: sum        # sum over the batch's episodes (the predecessor accumulated
+                             # per-episode gradients; lr 8e-4 is for that) | mean
+  random_policy: false       # true: uniform random poses, classifier trained by NLL only
+  eval_every: 250            # steps between evaluations
+  eval_batches: 100          # each with every object equally often (paper)
+  threads: 1                 # torch CPU threads (small matrices: 1 is fastest here)
+  seed: 0

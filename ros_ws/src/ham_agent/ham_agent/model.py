@@ -1,0 +1,216 @@
+"""The Haptic Attention Model (paper Fig. 1): glimpse net -> LSTM core -> classification,
+baseline and location nets. A recurrent attention model (Mnih et al. 2014) for touch.
+
+One episode: the location net proposes a pose from the core state (the first one from the
+initial state, so the first glance is learned too), the pose is sampled from a Gaussian
+around it and *detached* (the environment is not differentiable; the location net learns
+from REINFORCE alone), the glance's pressure comes back, and the glimpse net folds pressure
+and pose into the LSTM. After the last glance the classification net names the object.
+The baseline is read from the same state as the location it scores (a state-only baseline
+keeps REINFORCE unbiased). Location and baseline nets read a detached core state, as in
+recurrent-visual-attention: the core is shaped by the classification loss alone, the
+high-variance REINFORCE and baseline gradients train only their own heads (measured: with
+them flowing into the LSTM, SGD stayed at chance on the synthetic set for 1600 steps).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, fields
+from typing import Any
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+SENSOR = 256  # 16 x 16 taxels
+_HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
+
+
+@dataclass(frozen=True)
+class HamConfig:
+    pressure_hidden: int = 64
+    pose_hidden: int = 64
+    glimpse_hidden: int = 256
+    core_hidden: int = 256
+    classes: int = 4
+    std: float | None = 0.15  # None: learned (sigmoid head)
+    out_of_range: str = "clip"  # clip | resample
+    resample_tries: int = 10
+
+    def __post_init__(self) -> None:
+        for f in ("pressure_hidden", "pose_hidden", "glimpse_hidden", "core_hidden", "classes"):
+            if int(getattr(self, f)) < 1:
+                raise ValueError(f"{f} must be >= 1")
+        if self.std is not None and not 0.0 < float(self.std) <= 2.0:
+            raise ValueError(f"policy std must be in (0, 2] or 'learned', got {self.std}")
+        if self.out_of_range not in ("clip", "resample"):
+            raise ValueError(f"out_of_range must be clip or resample, got {self.out_of_range!r}")
+
+    @classmethod
+    def from_config(cls, cfg: Mapping[str, Any]) -> HamConfig:
+        m, p = dict(cfg.get("model", {})), dict(cfg.get("policy", {}))
+        std = p.get("std", 0.15)
+        known = {f.name for f in fields(cls)}
+        extra = (set(m) | set(p)) - known
+        if extra:
+            raise ValueError(f"unknown model/policy keys {sorted(extra)}")
+        m.update({k: v for k, v in p.items() if k != "std"})
+        return cls(**m, std=None if std == "learned" else float(std))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+def _he_uniform(layer: nn.Linear) -> nn.Linear:
+    """He-uniform weights, zero bias (the predecessor's initialisation)."""
+    nn.init.kaiming_uniform_(layer.weight, nonlinearity="relu")
+    nn.init.zeros_(layer.bias)
+    return layer
+
+
+class GlimpseNet(nn.Module):
+    """pressure -> 64, pose -> 64, concatenated -> 256 -> 256, all ReLU."""
+
+    def __init__(self, c: HamConfig) -> None:
+        super().__init__()
+        self.fc_p = _he_uniform(nn.Linear(SENSOR, c.pressure_hidden))
+        self.fc_l = _he_uniform(nn.Linear(2, c.pose_hidden))
+        self.fc_1 = _he_uniform(nn.Linear(c.pressure_hidden + c.pose_hidden, c.glimpse_hidden))
+        self.fc_2 = _he_uniform(nn.Linear(c.glimpse_hidden, c.glimpse_hidden))
+
+    def forward(self, pressure: torch.Tensor, pose: torch.Tensor) -> torch.Tensor:
+        g = torch.cat([F.relu(self.fc_p(pressure)), F.relu(self.fc_l(pose))], dim=-1)
+        return F.relu(self.fc_2(F.relu(self.fc_1(g))))
+
+
+class LocationNet(nn.Module):
+    """Core state -> mean pose (tanh) and the policy std (fixed, or a learned sigmoid)."""
+
+    def __init__(self, c: HamConfig) -> None:
+        super().__init__()
+        self.mean = nn.Linear(c.core_hidden, 2)
+        self.std_head = nn.Linear(c.core_hidden, 2) if c.std is None else None
+        self.fixed_std = c.std
+
+    def forward(self, h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        mean = torch.tanh(self.mean(h))
+        if self.std_head is not None:
+            std = torch.sigmoid(self.std_head(h)).clamp_min(1e-3)
+        else:
+            std = torch.full_like(mean, float(self.fixed_std))
+        return mean, std
+
+
+@dataclass
+class Episode:
+    log_probs: torch.Tensor  # (B, C) after the last glance
+    log_probs_by_glance: torch.Tensor  # (B, T, C) after each glance (every_glance), else (B, 1, C)
+    log_pi: torch.Tensor  # (B, T) log-density of each sampled pose (0 for a random policy)
+    baselines: torch.Tensor  # (B, T) predicted reward from the state that chose each pose
+    poses: torch.Tensor  # (B, T, 2) normalised (x, phi / 0.3 pi) actually glanced at
+
+
+# (labels (B,), poses (B, 2)) -> pressure (B, 256): the dataset lookup or the real robot
+Sensor = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
+
+
+class HAM(nn.Module):
+    def __init__(self, c: HamConfig | None = None) -> None:
+        super().__init__()
+        self.config = c = c or HamConfig()
+        self.glimpse = GlimpseNet(c)
+        self.core = nn.LSTMCell(c.glimpse_hidden, c.core_hidden)
+        self.classifier = nn.Linear(c.core_hidden, c.classes)
+        self.baseline = nn.Linear(c.core_hidden, 1)
+        self.location = LocationNet(c)
+
+    def initial_state(self, batch: int) -> tuple[torch.Tensor, torch.Tensor]:
+        z = torch.zeros(batch, self.config.core_hidden)
+        return z, z.clone()
+
+    def classify(self, h: torch.Tensor) -> torch.Tensor:
+        return F.log_softmax(self.classifier(h), dim=-1)
+
+    def sample_pose(self, mean: torch.Tensor, std: torch.Tensor,
+                    generator: torch.Generator | None) -> tuple[torch.Tensor, torch.Tensor]:
+        """A pose from N(mean, std), kept in [-1, 1]; returns (detached pose, log-density)."""
+        m, s = mean.detach(), std.detach()
+        pose = m + s * torch.randn(m.shape, generator=generator)
+        if self.config.out_of_range == "resample":
+            for _ in range(self.config.resample_tries):
+                bad = pose.abs() > 1.0
+                if not bad.any():
+                    break
+                fresh = m + s * torch.randn(m.shape, generator=generator)
+                pose = torch.where(bad, fresh, pose)
+        pose = pose.clamp(-1.0, 1.0)
+        # log N(pose; mean, std), written out (torch.distributions' checks cost more than
+        # the whole glimpse net at this size)
+        log_pi = (-0.5 * ((pose - mean) / std) ** 2 - torch.log(std) - _HALF_LOG_2PI).sum(-1)
+        return pose, log_pi
+
+    def forward(self, sensor: Sensor, labels: torch.Tensor, glances: int, *,
+                random_policy: bool = False, greedy: bool = False,
+                generator: torch.Generator | None = None, every_glance: bool = False) -> Episode:
+        """Run `glances` glances on the objects `labels` through `sensor`; `every_glance`
+        also classifies after each glance (evaluation), not only after the last."""
+        b = labels.shape[0]
+        h, c = self.initial_state(b)
+        log_pi, baselines, poses, by_glance = [], [], [], []
+        for _ in range(glances):
+            if random_policy:
+                pose = torch.rand((b, 2), generator=generator) * 2.0 - 1.0
+                lp = torch.zeros(b)
+            else:
+                mean, std = self.location(h.detach())
+                if greedy:
+                    pose, lp = mean.detach(), torch.zeros(b)
+                else:
+                    pose, lp = self.sample_pose(mean, std, generator)
+            baselines.append(self.baseline(h.detach()).squeeze(-1))
+            h, c = self.core(self.glimpse(sensor(labels, pose), pose), (h, c))
+            if every_glance:
+                by_glance.append(self.classify(h))
+            log_pi.append(lp)
+            poses.append(pose)
+        final = by_glance[-1] if every_glance else self.classify(h)
+        lpg = torch.stack(by_glance, dim=1) if every_glance else final[:, None]
+        return Episode(final, lpg, torch.stack(log_pi, 1), torch.stack(baselines, 1),
+                       torch.stack(poses, 1))
+
+
+@dataclass
+class Losses:
+    total: torch.Tensor
+    nll: torch.Tensor
+    baseline: torch.Tensor
+    reinforce: torch.Tensor
+    reward: torch.Tensor  # mean reward (= batch accuracy)
+
+
+def ham_loss(ep: Episode, labels: torch.Tensor, *, random_policy: bool = False,
+             reinforce_weight: float = 1.0, baseline_weight: float = 1.0,
+             reduction: str = "sum") -> Losses:
+    """NLL of the final classification + baseline MSE + REINFORCE with the baseline.
+
+    Reward: 1 if the final classification is right. The advantage is detached (it scores the
+    poses, it is not a path for gradients); the random policy trains the classifier only.
+    `reduction="sum"` adds the episodes' losses, as the predecessor accumulated per-episode
+    gradients (its lr 8e-4 is for that sum; a mean would need 64 x that).
+    """
+    if reduction not in ("sum", "mean"):
+        raise ValueError(f"reduction must be sum or mean, got {reduction!r}")
+    reduce = torch.sum if reduction == "sum" else torch.mean
+    nll = F.nll_loss(ep.log_probs, labels, reduction=reduction)
+    reward = (ep.log_probs.argmax(-1) == labels).float().detach()
+    if random_policy:
+        zero = torch.zeros(())
+        return Losses(nll, nll, zero, zero, reward.mean())
+    target = reward[:, None].expand_as(ep.baselines)
+    mse = reduce(((ep.baselines - target) ** 2).mean(dim=1))
+    advantage = (target - ep.baselines).detach()
+    reinforce = reduce(-(ep.log_pi * advantage).sum(dim=1))
+    total = nll + baseline_weight * mse + reinforce_weight * reinforce
+    return Losses(total, nll, mse, reinforce, reward.mean())

@@ -1,0 +1,266 @@
+"""Training and offline evaluation of the HAM on the cached dataset (REINFORCE + NLL).
+
+    ham_train --glances 4                    # one model -> models/ham_g4.pt (+ .metrics.json)
+    ham_train --all                          # 1..10 glances, learned and random-pose policies
+    ham_train --glances 4 --random-policy    # the random-pose baseline of the same architecture
+
+Every `eval_every` steps the current policy is evaluated on `eval_batches` batches in which
+every object appears equally often (the paper's protocol; poses sampled from the policy, with
+their own fixed seed so evaluations are comparable), reporting the accuracy after each glance.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import math
+import sys
+import time
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import torch
+import yaml
+
+from .checkpoint import save_checkpoint
+from .dataset import DatasetError, GlanceDataset, load_dataset
+from .lookup import GlanceTable
+from .model import HAM, HamConfig, ham_loss
+from .paths import default_dataset_path, default_models_dir, share_path
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    glances: int = 10
+    steps: int = 5000
+    batch_size: int = 64
+    optimizer: str = "adam"
+    lr: float = 1e-3
+    momentum: float = 0.9
+    lr_decay: float = 0.97
+    lr_decay_steps: int = 200
+    lr_min: float = 1e-6
+    reinforce_weight: float = 1.0
+    baseline_weight: float = 1.0
+    loss_reduction: str = "sum"
+    random_policy: bool = False
+    eval_every: int = 250
+    eval_batches: int = 100
+    threads: int = 1
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for f in ("glances", "steps", "batch_size", "lr_decay_steps", "eval_every",
+                  "eval_batches", "threads"):
+            if int(getattr(self, f)) < 1:
+                raise ValueError(f"training.{f} must be >= 1, got {getattr(self, f)}")
+        if self.optimizer not in ("sgd", "adam", "rmsprop"):
+            raise ValueError(f"training.optimizer must be sgd, adam or rmsprop, "
+                             f"got {self.optimizer!r}")
+        if self.loss_reduction not in ("sum", "mean"):
+            raise ValueError(f"training.loss_reduction must be sum or mean, "
+                             f"got {self.loss_reduction!r}")
+        if not (self.lr > 0 and math.isfinite(self.lr)):
+            raise ValueError(f"training.lr must be > 0, got {self.lr}")
+
+    @classmethod
+    def from_config(cls, cfg: Mapping[str, Any], **overrides: Any) -> TrainConfig:
+        t = dict(cfg.get("training", {}))
+        extra = set(t) - {f.name for f in fields(cls)}
+        if extra:
+            raise ValueError(f"unknown training keys {sorted(extra)}")
+        t.update({k: v for k, v in overrides.items() if v is not None})
+        return cls(**t)
+
+
+def load_config(path: str | Path | None = None) -> dict[str, Any]:
+    return yaml.safe_load(Path(path or share_path("config", "ham.yaml")).read_text())
+
+
+def dataset_digest(ds: GlanceDataset) -> str:
+    return str(ds.metadata.get("content_sha256") or hashlib.sha256(
+        ds.pressure.tobytes()).hexdigest())
+
+
+class Trainer:
+    """One model, its optimiser and its schedule; `step()` is one REINFORCE update."""
+
+    def __init__(self, table: GlanceTable, model_cfg: HamConfig, tc: TrainConfig) -> None:
+        if model_cfg.classes != table.classes:
+            raise ValueError(f"model has {model_cfg.classes} classes, dataset {table.classes}")
+        torch.set_num_threads(tc.threads)
+        torch.manual_seed(tc.seed)
+        self.table, self.tc = table, tc
+        self.gen = torch.Generator().manual_seed(tc.seed)
+        self.model = HAM(model_cfg)
+        params = self.model.parameters()
+        if tc.optimizer == "sgd":
+            self.opt = torch.optim.SGD(params, lr=tc.lr, momentum=tc.momentum, nesterov=True)
+        elif tc.optimizer == "adam":
+            self.opt = torch.optim.Adam(params, lr=tc.lr)
+        else:
+            self.opt = torch.optim.RMSprop(params, lr=tc.lr)
+        self.step_count = 0
+
+    def sensor(self, labels: torch.Tensor, pose: torch.Tensor) -> torch.Tensor:
+        return self.table(labels, pose[:, 0], pose[:, 1])
+
+    def lr(self) -> float:
+        tc = self.tc
+        return max(tc.lr * tc.lr_decay ** (self.step_count // tc.lr_decay_steps), tc.lr_min)
+
+    def step(self) -> dict[str, float]:
+        tc, model = self.tc, self.model
+        model.train()
+        for g in self.opt.param_groups:
+            g["lr"] = self.lr()
+        labels = torch.randint(0, self.table.classes, (tc.batch_size,), generator=self.gen)
+        ep = model(self.sensor, labels, tc.glances, random_policy=tc.random_policy,
+                   generator=self.gen)
+        losses = ham_loss(ep, labels, random_policy=tc.random_policy,
+                          reinforce_weight=tc.reinforce_weight,
+                          baseline_weight=tc.baseline_weight, reduction=tc.loss_reduction)
+        self.opt.zero_grad(set_to_none=True)
+        losses.total.backward()
+        self.opt.step()
+        self.step_count += 1
+        return {"loss": losses.total.item(), "nll": losses.nll.item(),
+                "reward": losses.reward.item()}
+
+    @torch.inference_mode()
+    def evaluate(self, batches: int | None = None, seed: int = 12345) -> dict[str, Any]:
+        """Accuracy over `batches` balanced batches, after each glance (the last is the
+        model's answer)."""
+        tc, model = self.tc, self.model
+        model.eval()
+        gen = torch.Generator().manual_seed(seed)
+        n_cls = self.table.classes
+        per = max(1, tc.batch_size // n_cls)
+        labels = torch.arange(n_cls).repeat_interleave(per)
+        correct = torch.zeros(tc.glances)
+        per_class = torch.zeros(n_cls)
+        total = 0
+        for _ in range(batches or tc.eval_batches):
+            ep = model(self.sensor, labels, tc.glances, random_policy=tc.random_policy,
+                       generator=gen, every_glance=True)
+            hit = ep.log_probs_by_glance.argmax(-1) == labels[:, None]  # (B, T)
+            correct += hit.float().sum(0)
+            per_class += torch.zeros(n_cls).index_add_(0, labels, hit[:, -1].float())
+            total += labels.shape[0]
+        by_glance = (correct / total).tolist()
+        return {"accuracy": by_glance[-1], "accuracy_by_glance": by_glance,
+                "accuracy_per_object": (per_class / (total / n_cls)).tolist(),
+                "episodes": total}
+
+
+def train(ds: GlanceDataset, model_cfg: HamConfig, tc: TrainConfig, out: Path | None,
+          progress: bool = True) -> dict[str, Any]:
+    """Train one model; write its checkpoint and metrics next to `out` (if given)."""
+    from tqdm import tqdm
+
+    trainer = Trainer(GlanceTable(ds), model_cfg, tc)
+    curve: list[dict[str, Any]] = []
+    t0 = time.perf_counter()
+    train_s = 0.0
+    label = f"{'random' if tc.random_policy else 'ham'} {tc.glances} glances"
+    bar = tqdm(total=tc.steps, desc=label, unit="step", disable=not progress,
+               dynamic_ncols=True, smoothing=0.1)
+    running = 0.0
+    for s in range(1, tc.steps + 1):
+        t_step = time.perf_counter()
+        stats = trainer.step()
+        train_s += time.perf_counter() - t_step
+        running = 0.98 * running + 0.02 * stats["reward"] if s > 1 else stats["reward"]
+        bar.update(1)
+        if s % tc.eval_every == 0 or s == tc.steps:
+            ev = trainer.evaluate()
+            curve.append({"step": s, **ev, "lr": trainer.lr(), "loss": stats["loss"],
+                          "train_reward": running, "wall_s": time.perf_counter() - t0})
+            bar.set_postfix(acc=f"{ev['accuracy']:.3f}", lr=f"{trainer.lr():.1e}")
+    bar.close()
+    final = curve[-1]
+    metrics = {"policy": "random" if tc.random_policy else "learned", "glances": tc.glances,
+               "training": asdict(tc), "model": model_cfg.to_dict(),
+               "dataset": {"sha256": dataset_digest(ds), "objects": list(ds.objects),
+                           "entries": ds.size},
+               "train_seconds": train_s, "wall_seconds": time.perf_counter() - t0,
+               "steps_per_second": tc.steps / train_s, "final": final, "curve": curve,
+               "torch": torch.__version__}
+    if out is not None:
+        meta = {k: metrics[k] for k in ("policy", "glances", "dataset", "train_seconds")}
+        meta.update(step=tc.steps, accuracy=final["accuracy"], objects=list(ds.objects),
+                    training=asdict(tc))
+        save_checkpoint(out, trainer.model, meta)
+        metrics_path(out).write_text(json.dumps(metrics, indent=1))
+    metrics["model_obj"] = trainer.model
+    return metrics
+
+
+def metrics_path(ckpt: Path) -> Path:
+    return ckpt.with_suffix(".metrics.json")
+
+
+def model_name(glances: int, random_policy: bool) -> str:
+    return f"{'random' if random_policy else 'ham'}_g{glances:02d}.pt"
+
+
+def summary_table(models_dir: Path, glance_counts: range = range(1, 11)) -> str:
+    """A markdown table of the final accuracies, learned vs random-pose policy."""
+    lines = ["| glances | HAM (learned poses) | random poses |", "|---:|---:|---:|"]
+    for n in glance_counts:
+        cells = []
+        for rnd in (False, True):
+            p = metrics_path(models_dir / model_name(n, rnd))
+            cells.append(f"{json.loads(p.read_text())['final']['accuracy'] * 100:.1f} %"
+                         if p.is_file() else "-")
+        lines.append(f"| {n} | {cells[0]} | {cells[1]} |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="ham_train", description=__doc__.split("\n")[0])
+    parser.add_argument("--dataset", default=None, help="dataset file (default: shipped)")
+    parser.add_argument("--config", default=None, help="ham.yaml (default: installed)")
+    parser.add_argument("--glances", type=int, default=None)
+    parser.add_argument("--steps", type=int, default=None)
+    parser.add_argument("--seed", type=int, default=None)
+    parser.add_argument("--random-policy", action="store_true", default=None)
+    parser.add_argument("--all", action="store_true",
+                        help="train 1..10 glances with the learned and the random policy")
+    parser.add_argument("--out", default=None,
+                        help="checkpoint file (one model) or directory (--all); default: "
+                             "the package's models/")
+    parser.add_argument("--no-progress", action="store_true")
+    args = parser.parse_args(argv)
+    try:
+        cfg = load_config(args.config)
+        model_cfg = HamConfig.from_config(cfg)
+        ds = load_dataset(args.dataset or default_dataset_path())
+        jobs = ([(n, r) for r in (False, True) for n in range(1, 11)] if args.all
+                else [(args.glances, args.random_policy)])
+        tcs = [TrainConfig.from_config(cfg, glances=n, steps=args.steps, seed=args.seed,
+                                       random_policy=r) for n, r in jobs]
+    except (DatasetError, ValueError, OSError) as exc:
+        print(f"ham_train: error: {exc}", file=sys.stderr)
+        return 2
+    out_dir = Path(args.out) if args.out and (args.all or Path(args.out).is_dir()) \
+        else default_models_dir()
+    for tc in tcs:
+        out = Path(args.out) if args.out and not args.all and not Path(args.out).is_dir() \
+            else out_dir / model_name(tc.glances, tc.random_policy)
+        m = train(ds, model_cfg, tc, out, progress=not args.no_progress)
+        print(f"ham_train: {out.name}: accuracy {m['final']['accuracy']:.4f} after "
+              f"{tc.steps} steps ({m['train_seconds']:.1f} s, "
+              f"{m['steps_per_second']:.1f} steps/s)", flush=True)
+    if args.all:
+        table = summary_table(out_dir)
+        (out_dir / "summary.md").write_text(table + "\n")
+        print(table)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

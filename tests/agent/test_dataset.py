@@ -119,3 +119,12 @@ def test_bad_dataset_configs_are_rejected() -> None:
                        ({k: v for k, v in base.items() if k != "x"}, "bad dataset config")):
         with pytest.raises(DatasetError, match=match):
             DatasetSpec.from_config(bad)
+
+
+def test_atlas_renders_every_object(synth: Path, tmp_path: Path) -> None:
+    from ham_agent.atlas import main
+
+    out = tmp_path / "atlas.png"
+    assert main(["--dataset", str(synth), "--out", str(out), "--every", "4"]) == 0
+    assert out.read_bytes()[:4] == b"\x89PNG" and out.stat().st_size > 10_000
+    assert main(["--dataset", str(tmp_path / "none.h5"), "--out", str(out)]) == 2

@@ -196,3 +196,27 @@ def test_learning_rate_schedule() -> None:
                        (10**6, 1e-6)):
         tr.step_count = step
         assert tr.lr() == pytest.approx(want)
+
+
+def test_eval_table_and_plots_from_checkpoints(ds, tmp_path: Path, capsys) -> None:
+    from ham_agent.evaluate import main_eval, main_plot
+    from ham_agent.train import model_name
+
+    data = tmp_path / "syn.h5"
+    make_synthetic(data)
+    models = tmp_path / "models"
+    for glances, rnd in ((1, False), (1, True), (10, False)):
+        tc = TrainConfig(glances=glances, steps=40, eval_every=20, eval_batches=2,
+                         random_policy=rnd)
+        train(ds, HamConfig(), tc, models / model_name(glances, rnd), progress=False)
+    assert main_eval(["--models", str(models), "--dataset", str(data), "--batches", "3",
+                      "--json", str(tmp_path / "r.json")]) == 0
+    out = capsys.readouterr().out
+    assert "| 1 |" in out and "| 10 |" in out and "| 5 |" not in out
+    assert main_plot(["--models", str(models), "--dataset", str(data),
+                      "--out", str(tmp_path / "png")]) == 0
+    for name in ("learning_curves.png", "glance_heatmap.png"):
+        assert (tmp_path / "png" / name).read_bytes()[:4] == b"\x89PNG"
+    (models / model_name(1, False)).write_bytes(b"broken")
+    assert main_eval(["--models", str(models), "--dataset", str(data)]) == 2
+    assert "not a loadable checkpoint" in capsys.readouterr().err

@@ -26,6 +26,8 @@ setup(
             "dataset_collector = ham_agent.collector_node:main",
             "dataset_atlas = ham_agent.atlas:main",
             "ham_train = ham_agent.train:main",
+            "ham_eval = ham_agent.evaluate:main_eval",
+            "ham_plot = ham_agent.evaluate:main_plot",
         ],
     },
 )

@@ -207,19 +207,6 @@ def model_name(glances: int, random_policy: bool) -> str:
     return f"{'random' if random_policy else 'ham'}_g{glances:02d}.pt"
 
 
-def summary_table(models_dir: Path, glance_counts: range = range(1, 11)) -> str:
-    """A markdown table of the final accuracies, learned vs random-pose policy."""
-    lines = ["| glances | HAM (learned poses) | random poses |", "|---:|---:|---:|"]
-    for n in glance_counts:
-        cells = []
-        for rnd in (False, True):
-            p = metrics_path(models_dir / model_name(n, rnd))
-            cells.append(f"{json.loads(p.read_text())['final']['accuracy'] * 100:.1f} %"
-                         if p.is_file() else "-")
-        lines.append(f"| {n} | {cells[0]} | {cells[1]} |")
-    return "\n".join(lines)
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="ham_train", description=__doc__.split("\n")[0])
     parser.add_argument("--dataset", default=None, help="dataset file (default: shipped)")
@@ -256,7 +243,9 @@ def main(argv: list[str] | None = None) -> int:
               f"{tc.steps} steps ({m['train_seconds']:.1f} s, "
               f"{m['steps_per_second']:.1f} steps/s)", flush=True)
     if args.all:
-        table = summary_table(out_dir)
+        from .evaluate import evaluate_dir, results_table
+
+        table = results_table(evaluate_dir(out_dir, GlanceTable(ds)))
         (out_dir / "summary.md").write_text(table + "\n")
         print(table)
     return 0

@@ -12,7 +12,7 @@ WS_STAMP := ros_ws/install/.build.stamp
 WS_INPUTS := $(shell find ros_ws/src -type f ! -path '*/__pycache__/*' \
 	\( ! -name '*.py' -o -name setup.py -o -path '*/launch/*' \))
 
-.PHONY: demo test build venv lint render clean
+.PHONY: demo test build venv lint render dataset models plots clean
 
 demo: build
 	$(RUN) haptic_launch demo
@@ -35,6 +35,20 @@ $(WS_STAMP): $(VENV_STAMP) $(WS_INPUTS) tools/build_ws.sh tools/cmake/ros_wheels
 # Scene and tactile-atlas PNGs (also in docs/images/).
 render: build
 	MUJOCO_GL=egl $(RUN) haptic_sim_render --out out/render
+
+# The cached 41 x 41 x 4 dataset, recorded through the graph (resumable: rerun after a stop).
+DATASET := ros_ws/src/ham_agent/data/haptic_glances.h5
+dataset: build
+	$(RUN) collect_dataset --out $(DATASET) --parts out/haptic_glances.parts
+
+# One HAM per glance count 1..10, learned and random-pose policies, into ham_agent/models/.
+models: build
+	$(RUN) ham_train --all --out ros_ws/src/ham_agent/models
+
+# Dataset atlas, learning curves and the policy's glance heat map (docs/).
+plots: build
+	$(RUN) dataset_atlas --out docs/dataset_atlas.png
+	$(RUN) ham_plot --out docs
 
 lint: venv
 	$(VENV)/bin/ruff check .

@@ -43,7 +43,7 @@ dataset: build
 
 # One HAM per glance count 1..10, learned and random-pose policies, into ham_agent/models/.
 models: build
-	$(RUN) ham_train --all --out ros_ws/src/ham_agent/models
+	$(RUN) ham_train --all --jobs 2 --out ros_ws/src/ham_agent/models
 
 # Dataset atlas, learning curves and the policy's glance heat map (docs/).
 plots: build

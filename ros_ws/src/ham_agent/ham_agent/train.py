@@ -203,6 +203,19 @@ def metrics_path(ckpt: Path) -> Path:
     return ckpt.with_suffix(".metrics.json")
 
 
+def _train_job(ds: GlanceDataset, model_cfg: HamConfig, tc: TrainConfig, out: Path) -> dict:
+    """One model in a worker process (no per-step bar: several run at once)."""
+    m = train(ds, model_cfg, tc, out, progress=False)
+    m.pop("model_obj")
+    return m
+
+
+def _line(out: Path, m: dict) -> str:
+    return (f"ham_train: {out.name}: accuracy {m['final']['accuracy']:.4f} after "
+            f"{m['training']['steps']} steps ({m['train_seconds']:.1f} s, "
+            f"{m['steps_per_second']:.1f} steps/s)")
+
+
 def model_name(glances: int, random_policy: bool) -> str:
     return f"{'random' if random_policy else 'ham'}_g{glances:02d}.pt"
 
@@ -220,6 +233,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default=None,
                         help="checkpoint file (one model) or directory (--all); default: "
                              "the package's models/")
+    parser.add_argument("--jobs", type=int, default=1,
+                        help="models trained in parallel processes (one CPU thread each)")
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
     try:
@@ -235,13 +250,30 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     out_dir = Path(args.out) if args.out and (args.all or Path(args.out).is_dir()) \
         else default_models_dir()
-    for tc in tcs:
-        out = Path(args.out) if args.out and not args.all and not Path(args.out).is_dir() \
-            else out_dir / model_name(tc.glances, tc.random_policy)
-        m = train(ds, model_cfg, tc, out, progress=not args.no_progress)
-        print(f"ham_train: {out.name}: accuracy {m['final']['accuracy']:.4f} after "
-              f"{tc.steps} steps ({m['train_seconds']:.1f} s, "
-              f"{m['steps_per_second']:.1f} steps/s)", flush=True)
+
+    def target(tc: TrainConfig) -> Path:
+        if args.out and not args.all and not Path(args.out).is_dir():
+            return Path(args.out)
+        return out_dir / model_name(tc.glances, tc.random_policy)
+
+    if args.jobs > 1 and len(tcs) > 1:
+        import concurrent.futures as cf
+        import multiprocessing as mp
+
+        from tqdm import tqdm
+
+        tcs.sort(key=lambda tc: -tc.glances)  # longest first: the pool stays busy
+        with cf.ProcessPoolExecutor(args.jobs, mp_context=mp.get_context("spawn")) as pool:
+            futs = {pool.submit(_train_job, ds, model_cfg, tc, target(tc)): tc for tc in tcs}
+            with tqdm(total=len(futs), desc="models", unit="model") as bar:
+                for fut in cf.as_completed(futs):
+                    tc = futs[fut]
+                    bar.write(_line(target(tc), fut.result()))
+                    bar.update(1)
+    else:
+        for tc in tcs:
+            m = train(ds, model_cfg, tc, target(tc), progress=not args.no_progress)
+            print(_line(target(tc), m), flush=True)
     if args.all:
         from .evaluate import evaluate_dir, results_table
 

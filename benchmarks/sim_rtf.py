@@ -3,7 +3,7 @@
 Runs in free motion (arm holding a pose in the air) and in contact (pad pressed on the cuboid),
 each for the same sim/wall budget:
   bare       `mujoco.mj_step` once per 1 ms step, all sensors every step (the plain loop)
-  bare_same  the same work the node does per 4 ms state period, without ROS (mj_step x4 with
+  bare_same  the same work the node does per state period (sim.yaml), without ROS (mj_steps with
              sensors evaluated in the last step only), to separate ROS cost from decimation
   node       the real sim_node process at real_time_factor 0, publishing at its YAML rates;
              its sim time is read from /clock by this process over a wall-clock window
@@ -27,6 +27,7 @@ if "haptic_bringup" not in os.environ.get("AMENT_PREFIX_PATH", ""):  # re-exec i
 
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
+import yaml  # noqa: E402
 from haptic_msgs.msg import JointImpedanceCommand  # noqa: E402
 from haptic_msgs.srv import PlaceObject  # noqa: E402
 from haptic_sim.kinematics import Kinematics, zone_sensor_pose  # noqa: E402
@@ -38,7 +39,10 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 sys.path.insert(0, str(REPO / "tests"))
 from ros_harness import RosGraph  # noqa: E402
 
-ZONE, PRESS_DEPTH, STEPS_PER_STATE = "zone_1", 0.002, 4
+ZONE, PRESS_DEPTH = "zone_1", 0.002
+_SIM_YAML = REPO / "ros_ws" / "src" / "haptic_sim" / "config" / "sim.yaml"
+_STATE_RATE = yaml.safe_load(_SIM_YAML.read_text())["haptic_sim"]["ros__parameters"]["state_rate"]
+STEPS_PER_STATE = round(1.0 / _STATE_RATE / 0.001)  # world.yaml timestep: 1 ms
 
 
 def pose_targets(sim: HapticSimulator) -> dict[str, np.ndarray]:

@@ -36,7 +36,7 @@ class LoopResult:
 def run_glance(sim: HapticSimulator, ctrl: CartesianImpedanceController,
                machine: GlanceMachine, zone: str, x: float, phi: float,
                max_time: float = 20.0, clock: Any = None) -> LoopResult:
-    """One glance as the nodes would run it, one tick per 4 ms of sim time.
+    """One glance as the nodes would run it, one tick per PERIOD (8 ms) of sim time.
 
     Order per tick: read sensors -> machine.on_tick (controller state of the last update) ->
     controller.set_target if asked -> controller.update -> sim.set_command -> sim.step(4).

@@ -110,7 +110,7 @@ tactile:
   # penetration at vertices: a 90 deg edge pressed 0.6 mm into the tilted pad indents a wedge
   # only ~1.3 mm wide, which at 3x (1.67 mm) fell between two vertex rows in 1 of 12 presses
   # (contact, zero image); at 4x none of 12 did. Cost: ~130 us per evaluation, done only when the
-  # node publishes (every 4 ms), not every 1 ms step.
+  # node publishes (every 8 ms), not every 1 ms step.
   supersample: 4
   # Each taxel reports the peak indentation of the pad over its 5 x 5 mm cell (block max): a
   # line contact then reads as deep as a face pressed equally hard, and glances on edges, ridges

@@ -28,6 +28,8 @@ setup(
             "ham_train = ham_agent.train:main",
             "ham_eval = ham_agent.evaluate:main_eval",
             "ham_plot = ham_agent.evaluate:main_plot",
+            "ham_agent_node = ham_agent.agent_node:main",
+            "identify_cli = ham_agent.identify_cli:main",
         ],
     },
 )

@@ -151,6 +151,19 @@ class HAM(nn.Module):
         log_pi = (-0.5 * ((pose - mean) / std) ** 2 - torch.log(std) - _HALF_LOG_2PI).sum(-1)
         return pose, log_pi
 
+    def propose(self, h: torch.Tensor, *, greedy: bool = False,
+                generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """The next pose (B, 2) from core state h, and its log-density (0 when greedy)."""
+        mean, std = self.location(h.detach())
+        if greedy:
+            return mean.detach(), torch.zeros(h.shape[0])
+        return self.sample_pose(mean, std, generator)
+
+    def observe(self, pressure: torch.Tensor, pose: torch.Tensor,
+                state: tuple[torch.Tensor, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+        """Fold one glance (normalised pressure (B, 256), pose (B, 2)) into the core state."""
+        return self.core(self.glimpse(pressure, pose), state)
+
     def forward(self, sensor: Sensor, labels: torch.Tensor, glances: int, *,
                 random_policy: bool = False, greedy: bool = False,
                 generator: torch.Generator | None = None, every_glance: bool = False) -> Episode:
@@ -164,13 +177,9 @@ class HAM(nn.Module):
                 pose = torch.rand((b, 2), generator=generator) * 2.0 - 1.0
                 lp = torch.zeros(b)
             else:
-                mean, std = self.location(h.detach())
-                if greedy:
-                    pose, lp = mean.detach(), torch.zeros(b)
-                else:
-                    pose, lp = self.sample_pose(mean, std, generator)
+                pose, lp = self.propose(h, greedy=greedy, generator=generator)
             baselines.append(self.baseline(h.detach()).squeeze(-1))
-            h, c = self.core(self.glimpse(sensor(labels, pose), pose), (h, c))
+            h, c = self.observe(sensor(labels, pose), pose, (h, c))
             if every_glance:
                 by_glance.append(self.classify(h))
             log_pi.append(lp)

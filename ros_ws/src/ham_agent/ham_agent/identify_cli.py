@@ -1,0 +1,80 @@
+"""`identify_cli`: place objects in the simulator and let the agent identify each one.
+
+    identify_cli --objects cuboid prism half_cylinder house --glances 4 [--zone zone_1]
+
+Prints the agent's answer, its probability and the glances it chose; exits 1 if a service is
+missing or an identification fails, 0 otherwise (wrong answers are reported, not errors).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+import rclpy
+from haptic_msgs.srv import ExecuteGlance, IdentifyObject, PlaceObject
+from rclpy.node import Node
+
+OUTCOMES = {v: k for k, v in vars(ExecuteGlance.Response).items()
+            if k.isupper() and isinstance(v, int)}
+
+
+def call(node: Node, client, request, timeout: float):
+    fut = client.call_async(request)
+    deadline = time.monotonic() + timeout
+    while not fut.done():
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"no answer from {client.srv_name} in {timeout:g} s")
+        rclpy.spin_once(node, timeout_sec=0.05)
+    return fut.result()
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="identify_cli", description=__doc__.split("\n")[0])
+    parser.add_argument("--objects", nargs="+", default=["cuboid", "prism", "half_cylinder",
+                                                         "house"])
+    parser.add_argument("--zone", default="zone_1")
+    parser.add_argument("--glances", type=int, default=0, help="0: the agent's default")
+    parser.add_argument("--timeout", type=float, default=300.0, help="s per identification")
+    args, ros_args = parser.parse_known_args(argv)
+    rclpy.init(args=ros_args)
+    node = Node("identify_cli")
+    right = 0
+    try:
+        ident = node.create_client(IdentifyObject, "identify_object")
+        place = node.create_client(PlaceObject, "sim/place_object")
+        for client, name in ((ident, "identify_object"), (place, "sim/place_object")):
+            if not client.wait_for_service(timeout_sec=30.0):
+                print(f"identify_cli: {name} not available", file=sys.stderr)
+                return 1
+        for obj in args.objects:
+            res = call(node, place, PlaceObject.Request(object=obj, zone=args.zone), 30.0)
+            if not res.success:
+                print(f"identify_cli: placing {obj}: {res.message}", file=sys.stderr)
+                return 1
+            res = call(node, ident, IdentifyObject.Request(zone=args.zone,
+                                                           num_glances=args.glances),
+                       args.timeout)
+            if not res.success:
+                print(f"identify_cli: {obj}: {res.message}", file=sys.stderr)
+                return 1
+            right += res.label == obj
+            p = max(res.probabilities)
+            poses = ", ".join(f"({x:+.2f}, {phi / 3.14159265:+.2f}pi {OUTCOMES[o][0]})"
+                              for x, phi, o in zip(res.x, res.phi, res.outcomes, strict=True))
+            print(f"{obj:>13}: identified as {res.label:<13} p={p:.2f} "
+                  f"{'RIGHT' if res.label == obj else 'WRONG'}  {res.wall_time:.1f} s  "
+                  f"glances (x, phi, outcome): {poses}", flush=True)
+        print(f"identify_cli: {right}/{len(args.objects)} right", flush=True)
+    except TimeoutError as exc:
+        print(f"identify_cli: {exc}", file=sys.stderr)
+        return 1
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,6 +1,6 @@
-# `make demo`: the robot stack performs haptic glances on the objects (the HAM agent, which will
-# choose the glances and name the object, joins with its issue).
-description: haptic-glance demo (sim + controllers; glances on each object)
+# `make demo`: the shipped HAM identifies each of the four objects by touch, choosing its own
+# glance poses, through the whole graph (agent -> glance controller -> controller -> sim).
+description: haptic-glance demo (sim + controllers + HAM agent; identifies the four objects)
 params: [pkg://haptic_bringup/config/common.yaml]
 nodes:
   - name: haptic_sim
@@ -16,8 +16,12 @@ nodes:
     package: haptic_glance_controller
     executable: glance_node
     params: [pkg://haptic_glance_controller/config/glance_controller.yaml]
-  - name: glance_cli
-    package: haptic_glance_controller
-    executable: glance_cli
-    args: [--object, house, --x, "0.0", "0.5", "-0.4", --phi, "0.0", "0.0", "0.3"]
+  - name: ham_agent
+    package: ham_agent
+    executable: ham_agent_node
+    params: [pkg://ham_agent/config/ham_agent.yaml]
+  - name: identify_cli
+    package: ham_agent
+    executable: identify_cli
+    args: [--objects, cuboid, prism, half_cylinder, house, --glances, "4"]
     on_exit: shutdown

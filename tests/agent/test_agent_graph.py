@@ -1,0 +1,66 @@
+"""The agent online: sim (lockstep) + controllers + glance controller + ham_agent as processes;
+identify_object runs the shipped HAM's glances through the graph."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from haptic_bringup.graph_spec import share_dir
+from haptic_msgs.msg import ObjectBelief
+from haptic_msgs.srv import ExecuteGlance, IdentifyObject, PlaceObject
+from ham_agent.paths import default_models_dir
+
+MODELS = default_models_dir()
+pytestmark = pytest.mark.skipif(not (MODELS / "ham_g02.pt").is_file(),
+                                reason="no shipped models (make models)")
+
+
+def _share(pkg: str, rel: str) -> str:
+    return str(share_dir(pkg) / rel)
+
+
+@pytest.fixture
+def agent(ros_graph):
+    g = ros_graph
+    g.start("haptic_sim", "haptic_sim", "sim_node",
+            params=[_share("haptic_sim", "config/sim.yaml")], parameters={"lockstep": True})
+    g.start("cartesian_impedance_controller", "haptic_glance_controller",
+            "cartesian_controller_node",
+            params=[_share("haptic_glance_controller",
+                           "config/cartesian_impedance_controller.yaml")])
+    g.start("glance_controller", "haptic_glance_controller", "glance_node",
+            params=[_share("haptic_glance_controller", "config/glance_controller.yaml")])
+    g.start("ham_agent", "ham_agent", "ham_agent_node",
+            params=[_share("ham_agent", "config/ham_agent.yaml")])
+    return g
+
+
+def test_identify_object_runs_the_models_glances_through_the_graph(agent) -> None:
+    g = agent
+    beliefs: list[ObjectBelief] = []
+    g.node.create_subscription(ObjectBelief, "ham/belief", beliefs.append, 10)
+    place = g.client(PlaceObject, "sim/place_object", timeout=30)
+    ident = g.client(IdentifyObject, "identify_object", timeout=30)
+    assert g.call(place, PlaceObject.Request(object="cuboid", zone="zone_1")).success
+    res = g.call(ident, IdentifyObject.Request(zone="zone_1", num_glances=2), timeout=120)
+    assert res.success, res.message
+    assert list(res.class_names) == ["cuboid", "prism", "half_cylinder", "house"]
+    assert res.label in res.class_names and math.isclose(sum(res.probabilities), 1, abs_tol=1e-4)
+    assert len(res.x) == len(res.phi) == len(res.outcomes) == 2
+    assert all(-1 <= x <= 1 for x in res.x) and all(abs(p) <= 0.3 * math.pi for p in res.phi)
+    assert all(o <= ExecuteGlance.Response.TIMEOUT for o in res.outcomes)
+    g.spin_until(lambda: len(beliefs) >= 2, 10, "two belief updates")
+    assert [b.glances_done for b in beliefs[-2:]] == [1, 2]
+    assert list(beliefs[-1].probabilities) == pytest.approx(list(res.probabilities))
+    # greedy policy + lockstep sim: the same request glances at the same poses again
+    again = g.call(ident, IdentifyObject.Request(zone="zone_1", num_glances=2), timeout=120)
+    assert list(again.x) == pytest.approx(list(res.x)) and again.label == res.label
+
+
+def test_bad_requests_fail_clearly(agent) -> None:
+    ident = agent.client(IdentifyObject, "identify_object", timeout=30)
+    res = agent.call(ident, IdentifyObject.Request(zone="zone_9", num_glances=1), timeout=60)
+    assert not res.success and "unknown zone" in res.message
+    res = agent.call(ident, IdentifyObject.Request(zone="zone_1", num_glances=42), timeout=60)
+    assert not res.success and "no checkpoint" in res.message

@@ -6,10 +6,10 @@ from __future__ import annotations
 import math
 
 import pytest
+from ham_agent.paths import default_models_dir
 from haptic_bringup.graph_spec import share_dir
 from haptic_msgs.msg import ObjectBelief
 from haptic_msgs.srv import ExecuteGlance, IdentifyObject, PlaceObject
-from ham_agent.paths import default_models_dir
 
 MODELS = default_models_dir()
 pytestmark = pytest.mark.skipif(not (MODELS / "ham_g02.pt").is_file(),

@@ -84,9 +84,11 @@ class GlanceControllerNode(Node):
         self._deviation: _Deviation | None = None
         self._last_rx: float | None = None
         self._now = 0.0
-        self._captured: tuple[Image, WrenchStamped | None, PoseStamped | None] | None = None
+        self._captured: tuple[Image | None, WrenchStamped | None, PoseStamped | None] | None \
+            = None
 
         self._lock = threading.Lock()  # machine and latest readings: io thread vs service
+        self._in_service = False  # a request is being served (maybe still waiting to start)
         self._finished = threading.Event()
         self._result = None
         self._request = ("", 0.0, 0.0)
@@ -151,6 +153,9 @@ class GlanceControllerNode(Node):
             self._deviation = None
             if action.capture:
                 self._captured = (msg, self._wrench, self._pose)
+            elif any(tr.state == Phase.GO_UP for tr in action.transitions):
+                # a failed Go Down (force, deviation, ...): the pose and wrench of the stop
+                self._captured = (None, self._wrench, self._pose)
             self._act(action)
 
     def _acknowledged_state(self) -> int:
@@ -220,6 +225,24 @@ class GlanceControllerNode(Node):
     # ------------------------------------------------------------------ the service
     def _on_execute(self, req: ExecuteGlance.Request,
                     res: ExecuteGlance.Response) -> ExecuteGlance.Response:
+        """One request at a time: a second one, also while the first still waits for the
+        driver/controller to be ready, gets BUSY (INVALID if it is invalid anyway)."""
+        with self._lock:
+            if self._in_service:
+                why = self.machine.validate(req.zone, req.x, req.phi)
+                r = ExecuteGlance.Response
+                res.outcome = r.INVALID if why else r.BUSY
+                res.message = why or "busy: a glance is already running"
+                return res
+            self._in_service = True
+        try:
+            return self._execute(req, res)
+        finally:
+            with self._lock:
+                self._in_service = False
+
+    def _execute(self, req: ExecuteGlance.Request,
+                 res: ExecuteGlance.Response) -> ExecuteGlance.Response:
         wall0 = time.monotonic()
         # A driver or controller that just (re)started may still be in discovery: give it a
         # moment (a target published before the controller matched would be lost, and a
@@ -285,7 +308,7 @@ class GlanceControllerNode(Node):
         res.wall_time = wall
         if self._captured is not None:
             image, wrench, pose = self._captured
-            if r.outcome == Outcome.SUCCESS:
+            if r.outcome == Outcome.SUCCESS and image is not None:
                 res.pressure = image
             if wrench is not None:
                 res.wrench = wrench

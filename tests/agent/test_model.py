@@ -140,7 +140,10 @@ def test_checkpoint_round_trip(ds, table, tmp_path: Path) -> None:
     labels = torch.arange(4)
     a = model(sensor_of(table), labels, 3, greedy=True)
     b = m["model_obj"](sensor_of(table), labels, 3, greedy=True)
-    torch.testing.assert_close(a.log_probs, b.log_probs)
+    # weights are stored as float16: the same model up to that rounding
+    torch.testing.assert_close(a.log_probs, b.log_probs, atol=2e-2, rtol=0)
+    for k, v in m["model_obj"].state_dict().items():
+        torch.testing.assert_close(model.state_dict()[k], v, atol=2e-3, rtol=1e-3)
     assert out.with_suffix(".metrics.json").is_file()
 
 

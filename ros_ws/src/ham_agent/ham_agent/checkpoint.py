@@ -29,7 +29,9 @@ def save_checkpoint(path: str | os.PathLike, model: HAM, meta: dict[str, Any]) -
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     blob = {"format": FORMAT, "version": VERSION, "model": model.config.to_dict(),
-            "state_dict": {k: v.detach().clone() for k, v in model.state_dict().items()},
+            # float16 on disk (1.4 MB instead of 2.8 per model), float32 again on load
+            "state_dict": {k: v.detach().to(torch.float16) for k, v in
+                           model.state_dict().items()},
             "meta": meta}
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     os.close(fd)
@@ -60,10 +62,11 @@ def load_checkpoint(path: str | os.PathLike) -> tuple[HAM, dict[str, Any]]:
             raise CheckpointError(f"{path}: '{key}' missing or malformed")
     try:
         model = HAM(HamConfig(**blob["model"]))
-        model.load_state_dict(blob["state_dict"], strict=True)
+        model.load_state_dict({k: v.float() for k, v in blob["state_dict"].items()},
+                              strict=True)
     except (TypeError, ValueError, RuntimeError) as exc:
         raise CheckpointError(f"{path}: weights do not fit the model ({exc})") from exc
-    if not all(torch.isfinite(v).all() for v in blob["state_dict"].values()):
+    if not all(torch.isfinite(v).all() for v in model.state_dict().values()):
         raise CheckpointError(f"{path}: non-finite weights")
     model.eval()
     return model, blob["meta"]

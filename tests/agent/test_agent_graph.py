@@ -53,9 +53,11 @@ def test_identify_object_runs_the_models_glances_through_the_graph(agent) -> Non
     g.spin_until(lambda: len(beliefs) >= 2, 10, "two belief updates")
     assert [b.glances_done for b in beliefs[-2:]] == [1, 2]
     assert list(beliefs[-1].probabilities) == pytest.approx(list(res.probabilities))
-    # greedy policy + lockstep sim: the same request glances at the same poses again
+    # greedy policy: the first pose depends on the model alone, the second on what it felt
+    # (the arm starts from where the last glance left it: nearly the same image again)
     again = g.call(ident, IdentifyObject.Request(zone="zone_1", num_glances=2), timeout=120)
-    assert list(again.x) == pytest.approx(list(res.x)) and again.label == res.label
+    assert again.x[0] == res.x[0] and again.phi[0] == res.phi[0]
+    assert list(again.x) == pytest.approx(list(res.x), abs=0.05) and again.label == res.label
 
 
 def test_bad_requests_fail_clearly(agent) -> None:

@@ -159,6 +159,9 @@ def _spin(executor) -> None:
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:  # the helper thread racing rclpy's shutdown (invalid context)
+        if rclpy.ok():
+            raise
 
 
 if __name__ == "__main__":

@@ -43,8 +43,10 @@ def _wait_parts(parts: Path, n: int, proc: subprocess.Popen, timeout: float) -> 
 def _no_orphans(parts: Path) -> None:
     deadline = time.monotonic() + 15
     while time.monotonic() < deadline:
-        ps = subprocess.run(["pgrep", "-f", f"--parts {parts}"], capture_output=True, text=True)
-        if not ps.stdout.strip():
+        ps = subprocess.run(["pgrep", "-f", "--", f"--parts {parts}"], capture_output=True,
+                            text=True)
+        assert ps.returncode in (0, 1), ps.stderr  # 1: no match
+        if ps.returncode == 1:
             return
         time.sleep(0.2)
     raise AssertionError(f"collector processes survived their driver: {ps.stdout}")

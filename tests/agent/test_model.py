@@ -192,9 +192,9 @@ def test_shipped_config_is_valid_and_bad_values_are_rejected() -> None:
         HamConfig.from_config({"policy": {"std": 0.0}})
 
 
-def test_learning_rate_schedule() -> None:
-    tr = Trainer.__new__(Trainer)
-    tr.tc = TrainConfig(lr=8e-4, lr_decay=0.97, lr_decay_steps=200, lr_min=1e-6)
+def test_learning_rate_schedule(table: GlanceTable) -> None:
+    tr = Trainer(table, HamConfig(),
+                 TrainConfig(lr=8e-4, lr_decay=0.97, lr_decay_steps=200, lr_min=1e-6))
     for step, want in ((0, 8e-4), (199, 8e-4), (200, 8e-4 * 0.97), (4999, 8e-4 * 0.97**24),
                        (10**6, 1e-6)):
         tr.step_count = step

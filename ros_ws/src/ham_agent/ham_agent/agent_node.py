@@ -23,12 +23,8 @@ import torch
 from haptic_msgs.msg import ObjectBelief
 from haptic_msgs.srv import ExecuteGlance, IdentifyObject
 from haptic_sim.messages import msg_to_image
+from haptic_sim.spinning import spin_with_helper
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import (
-    ExternalShutdownException,
-    MultiThreadedExecutor,
-    SingleThreadedExecutor,
-)
 from rclpy.node import Node
 
 from .checkpoint import CheckpointError, load_checkpoint
@@ -138,30 +134,8 @@ def main(args: list[str] | None = None) -> int:
         print(f"ham_agent: error: {exc}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2
-    io = SingleThreadedExecutor()
-    io.add_node(node.io)
-    thread = threading.Thread(target=_spin, args=(io,), daemon=True)
-    thread.start()
-    executor = MultiThreadedExecutor(num_threads=2)
-    executor.add_node(node)
-    try:
-        _spin(executor)
-    finally:
-        rclpy.try_shutdown()
-        thread.join(timeout=5.0)
-        node.io.destroy_node()
-        node.destroy_node()
+    spin_with_helper(node, node.io, "glances")
     return 0
-
-
-def _spin(executor) -> None:
-    try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:  # the helper thread racing rclpy's shutdown (invalid context)
-        if rclpy.ok():
-            raise
 
 
 if __name__ == "__main__":

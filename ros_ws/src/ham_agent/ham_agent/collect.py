@@ -134,7 +134,7 @@ def main(argv: list[str] | None = None) -> int:
             return code
     wall = time.monotonic() - t0
     try:
-        meta = _metadata(parts, spec, wall, args.workers, len(todo) * n_phi)
+        meta = _metadata(parts, wall, args.workers, len(todo) * n_phi)
         assemble(parts, spec, out, meta)
         ds = load_dataset(out, expect=spec)
     except DatasetError as exc:
@@ -205,10 +205,7 @@ def _run_workers(todo, n_phi: int, args, parts: Path) -> int:
             signal.signal(s, h)
 
 
-def _metadata(parts: Path, spec: DatasetSpec, wall: float, workers: int, glances: int) -> dict:
-    from .dataset import load_row
-
-    rows = [load_row(part_path(parts, *r), spec) for r in spec.rows()]
+def _metadata(parts: Path, wall: float, workers: int, glances: int) -> dict:
     info_path = parts / "sim_info.json"
     manifest = json.loads((parts / "manifest.json").read_text())
     return {**provenance(), "created": _now(), "started": manifest.get("started"),
@@ -216,8 +213,7 @@ def _metadata(parts: Path, spec: DatasetSpec, wall: float, workers: int, glances
             "recorded_through": "execute_glance service of the ROS 2 graph "
                                 "(glance controller -> Cartesian controller -> haptic_sim)",
             "failed_glances": "stored with their outcome and an all-zero pressure image",
-            "last_run": {"wall_s": round(wall, 1), "workers": workers, "glances": glances},
-            "row_wall_s_sum": round(sum(r.wall_time for r in rows), 1)}
+            "last_run": {"wall_s": round(wall, 1), "workers": workers, "glances": glances}}
 
 
 def _now() -> str:

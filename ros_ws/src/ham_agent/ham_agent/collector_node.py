@@ -21,6 +21,7 @@ import numpy as np
 import rclpy
 from haptic_msgs.srv import ExecuteGlance, GetSimInfo, PlaceObject
 from haptic_sim.messages import msg_to_image, to_seconds
+from haptic_sim.spinning import call
 from rclpy.node import Node
 
 from .dataset import DatasetError, DatasetSpec, Row, part_path, save_row
@@ -49,15 +50,10 @@ class Collector:
                 raise GraphFailure(f"service '{name}' not available after {wait_s:g} s")
 
     def call(self, client, request, timeout: float | None = None):
-        future = client.call_async(request)
-        deadline = time.monotonic() + (timeout or self.timeout)
-        while not future.done():
-            if time.monotonic() > deadline:
-                client.remove_pending_request(future)
-                raise GraphFailure(f"no answer from '{client.srv_name}' in "
-                                   f"{timeout or self.timeout:g} s")
-            rclpy.spin_once(self.node, timeout_sec=0.05)
-        return future.result()
+        try:
+            return call(self.node, client, request, timeout or self.timeout)
+        except TimeoutError as exc:
+            raise GraphFailure(str(exc)) from exc
 
     def sim_info(self) -> dict:
         if not self.info.wait_for_service(timeout_sec=5.0):

@@ -262,16 +262,19 @@ def assemble(parts: Path, spec: DatasetSpec, out: Path, metadata: Mapping[str, A
         "peak_force": np.zeros((o, nx, nphi), np.float32),
         "sim_time": np.zeros((o, nx, nphi)),
     }
+    row_wall = 0.0
     for oi, ix in spec.rows():
         row = load_row(part_path(parts, oi, ix), spec)
         if (row.obj, row.ix) != (oi, ix):
             raise DatasetError(f"part {part_path(parts, oi, ix)} holds row {row.obj},{row.ix}")
         for k in STORED:
             arr[k][oi, ix] = getattr(row, k)
+        row_wall += row.wall_time
     x, phi = np.array(spec.x), np.array(spec.phi)
     meta = {**metadata, "grid": {"x": list(spec.x), "phi": list(spec.phi)},
             "objects": list(spec.objects), "zone": spec.zone, "seed": spec.seed,
-            "entries": spec.size, "outcome_counts": outcome_counts(arr["outcome"])}
+            "entries": spec.size, "outcome_counts": outcome_counts(arr["outcome"]),
+            "row_wall_s_sum": round(row_wall, 1)}
 
     def write(tmp: str) -> None:
         with h5py.File(tmp, "w") as h:

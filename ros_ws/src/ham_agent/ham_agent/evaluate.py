@@ -21,19 +21,10 @@ import torch
 from .checkpoint import CheckpointError, load_checkpoint
 from .dataset import DatasetError, load_dataset
 from .lookup import PHI_SCALE, GlanceTable
-from .model import HAM
 from .paths import default_dataset_path, default_models_dir
-from .train import TrainConfig, Trainer, metrics_path, model_name
+from .train import evaluate_policy, metrics_path, model_name
 
 GLANCES = range(1, 11)
-
-
-def evaluate_model(model: HAM, table: GlanceTable, glances: int, random_policy: bool,
-                   batches: int = 100, seed: int = 12345) -> dict:
-    tr = Trainer.__new__(Trainer)  # evaluation only: no optimiser
-    tr.table, tr.model = table, model
-    tr.tc = TrainConfig(glances=glances, random_policy=random_policy, eval_batches=batches)
-    return tr.evaluate(batches, seed=seed)
 
 
 def evaluate_dir(models: Path, table: GlanceTable, batches: int = 100) -> dict[str, dict]:
@@ -48,7 +39,7 @@ def evaluate_dir(models: Path, table: GlanceTable, batches: int = 100) -> dict[s
                 raise CheckpointError(f"{path}: trained on objects {meta.get('objects')}, "
                                       f"dataset has {list(table.objects)}")
             out[path.name] = {"glances": n, "random": rnd,
-                              **evaluate_model(model, table, n, rnd, batches)}
+                              **evaluate_policy(model, table, n, rnd, batches=batches)}
     return out
 
 

@@ -10,24 +10,14 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 
 import rclpy
 from haptic_msgs.srv import ExecuteGlance, IdentifyObject, PlaceObject
+from haptic_sim.spinning import call
 from rclpy.node import Node
 
 OUTCOMES = {v: k for k, v in vars(ExecuteGlance.Response).items()
             if k.isupper() and isinstance(v, int)}
-
-
-def call(node: Node, client, request, timeout: float):
-    fut = client.call_async(request)
-    deadline = time.monotonic() + timeout
-    while not fut.done():
-        if time.monotonic() > deadline:
-            raise TimeoutError(f"no answer from {client.srv_name} in {timeout:g} s")
-        rclpy.spin_once(node, timeout_sec=0.05)
-    return fut.result()
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -130,30 +130,35 @@ class Trainer:
         return {"loss": losses.total.item(), "nll": losses.nll.item(),
                 "reward": losses.reward.item()}
 
-    @torch.inference_mode()
     def evaluate(self, batches: int | None = None, seed: int = 12345) -> dict[str, Any]:
-        """Accuracy over `batches` balanced batches, after each glance (the last is the
-        model's answer)."""
-        tc, model = self.tc, self.model
-        model.eval()
-        gen = torch.Generator().manual_seed(seed)
-        n_cls = self.table.classes
-        per = max(1, tc.batch_size // n_cls)
-        labels = torch.arange(n_cls).repeat_interleave(per)
-        correct = torch.zeros(tc.glances)
-        per_class = torch.zeros(n_cls)
-        total = 0
-        for _ in range(batches or tc.eval_batches):
-            ep = model(self.sensor, labels, tc.glances, random_policy=tc.random_policy,
-                       generator=gen, every_glance=True)
-            hit = ep.log_probs_by_glance.argmax(-1) == labels[:, None]  # (B, T)
-            correct += hit.float().sum(0)
-            per_class += torch.zeros(n_cls).index_add_(0, labels, hit[:, -1].float())
-            total += labels.shape[0]
-        by_glance = (correct / total).tolist()
-        return {"accuracy": by_glance[-1], "accuracy_by_glance": by_glance,
-                "accuracy_per_object": (per_class / (total / n_cls)).tolist(),
-                "episodes": total}
+        return evaluate_policy(self.model, self.table, self.tc.glances, self.tc.random_policy,
+                               self.tc.batch_size, batches or self.tc.eval_batches, seed)
+
+
+@torch.inference_mode()
+def evaluate_policy(model: HAM, table: GlanceTable, glances: int, random_policy: bool,
+                    batch_size: int = 64, batches: int = 100,
+                    seed: int = 12345) -> dict[str, Any]:
+    """Accuracy over `batches` balanced batches (every object batch_size / classes times),
+    after each glance (the last is the model's answer); its own seed, so evaluations during
+    training are comparable."""
+    model.eval()
+    gen = torch.Generator().manual_seed(seed)
+    n_cls = table.classes
+    labels = torch.arange(n_cls).repeat_interleave(max(1, batch_size // n_cls))
+    sensor = lambda lab, pose: table(lab, pose[:, 0], pose[:, 1])  # noqa: E731
+    correct = torch.zeros(glances)
+    per_class = torch.zeros(n_cls)
+    for _ in range(batches):
+        ep = model(sensor, labels, glances, random_policy=random_policy, generator=gen,
+                   every_glance=True)
+        hit = ep.log_probs_by_glance.argmax(-1) == labels[:, None]  # (B, T)
+        correct += hit.float().sum(0)
+        per_class.index_add_(0, labels, hit[:, -1].float())
+    total = batches * labels.shape[0]
+    by_glance = (correct / total).tolist()
+    return {"accuracy": by_glance[-1], "accuracy_by_glance": by_glance,
+            "accuracy_per_object": (per_class / (total / n_cls)).tolist(), "episodes": total}
 
 
 def train(ds: GlanceDataset, model_cfg: HamConfig, tc: TrainConfig, out: Path | None,

@@ -10,24 +10,15 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 
 import rclpy
 from haptic_msgs.srv import ExecuteGlance, PlaceObject
 from haptic_sim.messages import msg_to_image
+from haptic_sim.spinning import call
 from rclpy.node import Node
 
 OUTCOMES = {v: k for k, v in vars(ExecuteGlance.Response).items()
             if k.isupper() and isinstance(v, int)}
-
-
-def wait_future(node: Node, future, timeout: float):
-    deadline = time.monotonic() + timeout
-    while not future.done():
-        if time.monotonic() > deadline:
-            raise TimeoutError("no answer")
-        rclpy.spin_once(node, timeout_sec=0.05)
-    return future.result()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -52,14 +43,14 @@ def main(argv: list[str] | None = None) -> int:
             if not place.wait_for_service(timeout_sec=10.0):
                 print("glance_cli: sim/place_object not available", file=sys.stderr)
                 return 1
-            res = wait_future(node, place.call_async(
-                PlaceObject.Request(object=args.object, zone=args.zone)), args.timeout)
+            res = call(node, place, PlaceObject.Request(object=args.object, zone=args.zone),
+                       args.timeout)
             print(f"place {args.object} in {args.zone}: {res.message}", flush=True)
             if not res.success:
                 return 1
         for x, phi in zip(args.x, args.phi, strict=True):
-            res = wait_future(node, glance.call_async(
-                ExecuteGlance.Request(zone=args.zone, x=x, phi=phi)), args.timeout)
+            res = call(node, glance, ExecuteGlance.Request(zone=args.zone, x=x, phi=phi),
+                       args.timeout)
             line = (f"glance x={x:+.2f} phi={phi:+.3f}: {OUTCOMES.get(res.outcome, res.outcome)}"
                     f" peak {res.peak_force:.1f} N, {res.wall_time:.2f} s wall")
             if res.outcome == ExecuteGlance.Response.SUCCESS:

@@ -29,14 +29,10 @@ from geometry_msgs.msg import PoseStamped, WrenchStamped
 from haptic_msgs.msg import CartesianTarget, ContactEvent, ControllerState, GlanceState
 from haptic_msgs.srv import ExecuteGlance
 from haptic_sim.messages import msg_to_image, pose_to_msg, stamp, to_seconds
+from haptic_sim.spinning import spin_with_helper
 from haptic_sim.world import WorldConfig
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import (
-    ExternalShutdownException,
-    MultiThreadedExecutor,
-    SingleThreadedExecutor,
-)
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Image
@@ -340,29 +336,8 @@ class GlanceControllerNode(Node):
 def main(args: list[str] | None = None) -> int:
     rclpy.init(args=args)
     node = GlanceControllerNode()
-    io_executor = SingleThreadedExecutor()
-    io_executor.add_node(node.io)
-    io_thread = threading.Thread(target=_spin, args=(io_executor,), name="sensors", daemon=True)
-    io_thread.start()
-    executor = MultiThreadedExecutor(num_threads=2)
-    executor.add_node(node)
-    try:
-        _spin(executor)
-    finally:
-        rclpy.try_shutdown()
-        io_thread.join(timeout=5.0)
-        io_executor.shutdown()
-        executor.shutdown()
-        node.io.destroy_node()
-        node.destroy_node()
+    spin_with_helper(node, node.io, "sensors")
     return 0
-
-
-def _spin(executor) -> None:
-    try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
 
 
 if __name__ == "__main__":

@@ -26,11 +26,11 @@ if "haptic_bringup" not in os.environ.get("AMENT_PREFIX_PATH", ""):  # re-exec i
 
 import numpy as np  # noqa: E402
 from haptic_bringup.graph_spec import share_dir  # noqa: E402
+from haptic_description.kinematics import Kinematics  # noqa: E402
 from haptic_glance_controller.glance_machine import GlanceMachine, Outcome  # noqa: E402
 from haptic_glance_controller.impedance_control import CartesianImpedanceController  # noqa: E402
 from haptic_glance_controller.plain_loop import run_glance  # noqa: E402
 from haptic_msgs.srv import ExecuteGlance, PlaceObject  # noqa: E402
-from haptic_sim.kinematics import Kinematics  # noqa: E402
 from haptic_sim.simulator import HapticSimulator  # noqa: E402
 
 sys.path.insert(0, str(REPO / "tests"))

@@ -28,10 +28,11 @@ if "haptic_bringup" not in os.environ.get("AMENT_PREFIX_PATH", ""):  # re-exec i
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 import yaml  # noqa: E402
+from haptic_common.messages import to_seconds  # noqa: E402
+from haptic_common.zones import zone_sensor_pose  # noqa: E402
+from haptic_description.kinematics import Kinematics  # noqa: E402
 from haptic_msgs.msg import JointImpedanceCommand  # noqa: E402
 from haptic_msgs.srv import PlaceObject  # noqa: E402
-from haptic_sim.kinematics import Kinematics, zone_sensor_pose  # noqa: E402
-from haptic_sim.messages import to_seconds  # noqa: E402
 from haptic_sim.simulator import HapticSimulator  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402

@@ -22,6 +22,7 @@ from haptic_bringup.processes import (
     stop,
     write_overrides,
 )
+from rclpy.action import ActionClient
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
@@ -60,14 +61,17 @@ class RosGraph:
         params: Sequence[str | os.PathLike] = (),
         parameters: Mapping[str, object] | None = None,
         env: Mapping[str, str] | None = None,
+        remappings: Mapping[str, str] | None = None,
     ) -> subprocess.Popen:
-        """Start one node process (installed package/executable, or any `cmd`)."""
+        """Start one node process (installed package/executable, or any `cmd`); `remappings`
+        as a graph file's (`-r from:=to`)."""
         head = list(cmd) if cmd else [str(resolve_executable(package or "", executable or ""))]
         files = list(params)
         if parameters:
             files.append(write_overrides(parameters, self.log_dir, name))
         log = open(self.log_dir / f"{name}.log", "w")  # noqa: SIM115 - closed in close()
-        proc = spawn(head + ros_args(name, files), env={**self.env, **(env or {})}, stdout=log)
+        proc = spawn(head + ros_args(name, files, remappings), env={**self.env, **(env or {})},
+                     stdout=log)
         proc.log_file = log  # type: ignore[attr-defined]
         self.procs[name] = proc
         return proc
@@ -136,3 +140,28 @@ class RosGraph:
         future = client.call_async(request)
         self.spin_until(future.done, timeout, f"response from {client.srv_name}")
         return future.result()
+
+    def action_client(self, action_type: type, name: str, timeout: float = 20.0):
+        """An action client whose server is already available."""
+        client = ActionClient(self.node, action_type, name)
+        self.spin_until(client.server_is_ready, timeout, f"action {name}")
+        return client
+
+    def send_goal(self, client, goal, timeout: float = 20.0, feedback=None):
+        """Send a goal, spin until it is accepted; its goal handle."""
+        future = client.send_goal_async(goal, feedback_callback=feedback)
+        self.spin_until(future.done, timeout, f"goal acceptance by {client._action_name}")
+        handle = future.result()
+        assert handle.accepted, f"{client._action_name} rejected the goal"
+        return handle
+
+    def result(self, handle, timeout: float = 20.0):
+        """Spin until the goal's result: (result message, GoalStatus code)."""
+        future = handle.get_result_async()
+        self.spin_until(future.done, timeout, "the action result")
+        res = future.result()
+        return res.result, res.status
+
+    def run_action(self, client, goal, timeout: float = 20.0, feedback=None):
+        """Send a goal and wait for it: (result message, GoalStatus code)."""
+        return self.result(self.send_goal(client, goal, timeout, feedback), timeout)

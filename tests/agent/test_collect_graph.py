@@ -23,7 +23,7 @@ dataset:
 
 
 def _start(cfg: Path, out: Path) -> subprocess.Popen:
-    cmd = [str(resolve_executable("ham_agent", "collect_dataset")), "--out", str(out),
+    cmd = [str(resolve_executable("haptic_bringup", "collect_dataset")), "--out", str(out),
            "--config", str(cfg), "--workers", "1"]
     return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                             start_new_session=True)

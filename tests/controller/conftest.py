@@ -10,12 +10,12 @@ from typing import TYPE_CHECKING
 import pytest
 
 SRC = Path(__file__).resolve().parents[2] / "ros_ws" / "src"
-for pkg in ("haptic_sim", "haptic_glance_controller"):
+for pkg in ("haptic_common", "haptic_description", "haptic_sim", "haptic_glance_controller"):
     if str(SRC / pkg) not in sys.path:
         sys.path.insert(0, str(SRC / pkg))
 
 if TYPE_CHECKING:
-    from haptic_sim.kinematics import Kinematics
+    from haptic_description.kinematics import Kinematics
     from haptic_sim.simulator import HapticSimulator
     from haptic_sim.world import WorldConfig
 
@@ -31,7 +31,7 @@ def config() -> WorldConfig:
 
 @pytest.fixture(scope="session")
 def kin() -> Kinematics:
-    from haptic_sim.kinematics import Kinematics
+    from haptic_description.kinematics import Kinematics
 
     return Kinematics.from_description()
 

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from haptic_description.kinematics import Kinematics
 from haptic_glance_controller.glance_machine import (
     DEFAULTS,
     GlanceMachine,
@@ -19,7 +20,6 @@ from haptic_glance_controller.glance_machine import (
 from haptic_glance_controller.impedance_control import CartesianImpedanceController
 from haptic_glance_controller.impedance_control import State as CS
 from haptic_glance_controller.plain_loop import LoopResult, run_glance
-from haptic_sim.kinematics import Kinematics
 from haptic_sim.simulator import HapticSimulator
 from haptic_sim.world import WorldConfig
 
@@ -32,17 +32,13 @@ def msg_constants(path: Path) -> dict[str, int]:
 
 
 def test_codes_match_the_messages() -> None:
-    outcomes = msg_constants(MSGS / "srv" / "ExecuteGlance.srv")
+    outcomes = msg_constants(MSGS / "action" / "ExecuteGlance.action")
     assert outcomes == {o.name: o.value for o in Outcome}
     assert msg_constants(MSGS / "msg" / "GlanceState.msg") == {p.name: p.value for p in Phase}
 
 
-def test_defaults_agree_with_world_yaml(config: WorldConfig) -> None:
-    g = config.glance
-    for key in ("approach_height", "fast_speed", "slow_speed", "slow_clearance",
-                "max_object_height", "min_height", "pressure_threshold", "max_force"):
-        assert DEFAULTS[key] == g[key], key
-    assert DEFAULTS["move_stiffness"] == config.impedance["stiffness"]
+def test_defaults_build_the_default_params(config: WorldConfig) -> None:
+    assert DEFAULTS["move_stiffness"] == config.impedance["stiffness"]  # the robot's
     assert GlanceParams.from_dict(DEFAULTS) == GlanceParams()
 
 
@@ -277,3 +273,43 @@ def test_timeout_with_a_fast_fake_clock(rig, config: WorldConfig) -> None:
     assert r.result.outcome == Outcome.TIMEOUT and m.phase == Phase.FAILED
     assert r.sim_time < DEFAULTS["to_pos_timeout"] / 10 + 0.05
     assert rig[1].state == CS.STOPPED
+
+
+def to_go_down(machine: GlanceMachine, f: np.ndarray) -> float:
+    """Start a glance and tick it into Go Down (fake time); returns the time of Go Down."""
+    p = machine.params
+    machine.start("zone_1", 0.0, 0.0, now=0.0)
+    machine.on_tick(0.02, CS.MOVING, force=f)
+    machine.on_tick(1.0, CS.REACHED, force=f)
+    machine.on_tick(1.0 + p.settle_time, CS.REACHED, force=f)
+    assert machine.phase == Phase.GO_DOWN
+    return 1.0 + p.settle_time
+
+
+def test_a_cancel_goes_up_and_ends_canceled(machine: GlanceMachine) -> None:
+    f = np.array([0.0, 0.0, -3.8])
+    t = to_go_down(machine, f)
+    action = machine.cancel(t + 0.5)
+    assert machine.phase == Phase.GO_UP and action.motion.label == "go_up"
+    machine.on_tick(t + 0.6, CS.MOVING, force=f)
+    done = machine.on_tick(t + 2.0, CS.REACHED, force=f)
+    assert machine.phase == Phase.DONE and done.result.outcome == Outcome.CANCELED
+    assert "GO_DOWN" in done.result.message
+    assert not machine.cancel(t + 3.0).motion  # nothing running: nothing to cancel
+
+
+def test_the_machine_filters_late_controller_reports(machine: GlanceMachine) -> None:
+    """Acknowledgement: a REACHED that reports an older target does not end the phase; a late
+    HIGH_FORCE report of the stop that ended Go Down does not end Go Up."""
+    f = np.array([0.0, 0.0, -3.8])
+    t = to_go_down(machine, f)
+    sent = machine.on_tick(t + 0.01, CS.MOVING, force=f, tactile_max=0.3).motion  # SUCCESS
+    assert machine.phase == Phase.GO_UP and sent.label == "go_up"
+    stop = type("Stop", (), {"kind": "high_force", "value": 16.0, "threshold": 15.0})()
+    a = machine.on_tick(t + 0.2, CS.MOVING, force=f, deviation_event=stop)
+    assert a.result is None and machine.phase == Phase.GO_UP
+    old_target = sent.pos + [0.0, 0.0, -0.05]
+    assert machine.on_tick(t + 1.0, CS.REACHED, force=f,
+                           controller_target=old_target).result is None
+    done = machine.on_tick(t + 1.1, CS.REACHED, force=f, controller_target=sent.pos)
+    assert done.result.outcome == Outcome.SUCCESS

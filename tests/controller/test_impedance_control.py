@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from haptic_common.zones import mat_to_quat, zone_sensor_pose
+from haptic_description.kinematics import Kinematics
 from haptic_glance_controller.impedance_control import (
     DEFAULTS,
     CartesianImpedanceController,
@@ -17,7 +19,6 @@ from haptic_glance_controller.impedance_control import (
 )
 from haptic_glance_controller.plain_loop import PERIOD
 from haptic_glance_controller.trajectory import MotionLimits
-from haptic_sim.kinematics import Kinematics, mat_to_quat, zone_sensor_pose
 from haptic_sim.simulator import HapticSimulator
 from haptic_sim.world import WorldConfig
 
@@ -72,13 +73,13 @@ def test_states_match_the_message() -> None:
     assert consts == {s.name: s.value for s in State}
 
 
-def test_defaults_are_world_yaml_impedance(config: WorldConfig) -> None:
+def test_defaults_are_the_robots_impedance(config: WorldConfig) -> None:
     imp = config.impedance
     for key in ("stiffness", "damping", "max_stiffness", "max_damping"):
         assert DEFAULTS[key] == imp[key]
-    assert ControllerParams.from_world(imp) == ControllerParams.from_dict(DEFAULTS)
-    p = ControllerParams.from_world(imp, {"state_timeout": 0.5, "max_linear_velocity": 0.1})
-    assert p.state_timeout == 0.5 and p.limits.max_linear_velocity == 0.1
+    assert ControllerParams.from_robot(imp) == ControllerParams.from_dict(DEFAULTS)
+    p = ControllerParams.from_robot(imp, {"state_timeout": 0.3, "max_linear_velocity": 0.1})
+    assert p.state_timeout == 0.3 and p.limits.max_linear_velocity == 0.1
 
 
 @pytest.mark.parametrize("bad", [{"state_timeout": -1.0}, {"deviation_threshold": math.nan},
@@ -219,3 +220,45 @@ def test_stop_holds_the_measured_pose(sim: HapticSimulator,
     assert ctrl.state == State.STOPPED and ctrl.message == "test"
     cmd = ctrl.update(q_meas, sim.time, sim.time + PERIOD)
     np.testing.assert_array_equal(cmd.q, q_meas)
+
+
+def test_force_stop_and_its_tare_run_in_the_core(sim: HapticSimulator,
+                                                 ctrl: CartesianImpedanceController) -> None:
+    """A probing target stops in the cycle the contact force passes its limit; the next probing
+    target keeps the first tare (so it stops again at once, not re-tared in contact)."""
+    down = pose(sim, "zone_1", 0.0, 0.0, 0.05)
+    with pytest.raises(ValueError, match="F/T"):  # no F/T reading yet: refused, not unguarded
+        ctrl.set_target(*down, now=sim.time, max_contact_force=5.0)
+    assert ctrl.state == State.IDLE
+    f_free = np.array([0.3, -0.2, -3.8])
+    ctrl.update(sim.joint_state()[0], sim.time, sim.time, f_free)
+    with pytest.raises(ValueError, match="max_contact_force"):
+        ctrl.set_target(*down, now=sim.time, max_contact_force=math.nan)
+    ctrl.set_target(*down, now=sim.time, max_contact_force=5.0)
+    cycle(sim, ctrl, 5)
+    assert ctrl.state == State.MOVING
+    q = sim.joint_state()[0]
+    cmd = ctrl.update(q, sim.time, sim.time, f_free + [0.0, 0.0, 4.9])
+    assert cmd is not None and cmd.event is None and ctrl.state == State.MOVING
+    cmd = ctrl.update(q, sim.time, sim.time, f_free + [0.0, 0.0, 5.2])
+    assert ctrl.state == State.STOPPED and cmd.event.kind == "high_force"
+    assert cmd.event.value == pytest.approx(5.2) and cmd.event.threshold == 5.0
+    np.testing.assert_allclose(cmd.q, q)  # holds the measured pose
+    ctrl.set_target(*down, now=sim.time, max_contact_force=5.0)  # same tare: stops at once
+    cmd = ctrl.update(q, sim.time, sim.time, f_free + [0.0, 0.0, 5.2])
+    assert ctrl.state == State.STOPPED and cmd.event.kind == "high_force"
+    ctrl.set_target(*pose(sim, "zone_1", 0.0, 0.0, 0.1), now=sim.time)  # not probing: no stop
+    cmd = ctrl.update(q, sim.time, sim.time, f_free + [0.0, 0.0, 50.0])
+    assert ctrl.state == State.MOVING and cmd.event is None
+    assert ctrl.update(q, sim.time, sim.time, [math.nan, 0.0, 0.0]) is None
+    assert ctrl.state == State.ERROR and "F/T" in ctrl.message
+
+
+def test_check_state_age_trips_between_cycles(sim: HapticSimulator,
+                                              ctrl: CartesianImpedanceController) -> None:
+    ctrl.set_target(*pose(sim, "zone_1", 0.0, 0.0, 0.1), now=sim.time)
+    cycle(sim, ctrl, 3)
+    t_last, timeout = sim.time - PERIOD, ctrl.params.state_timeout
+    assert ctrl.check_state_age(t_last + 0.5 * timeout) and ctrl.state == State.MOVING
+    assert not ctrl.check_state_age(t_last + timeout + 1e-3)
+    assert ctrl.state == State.ERROR and "stale" in ctrl.message

@@ -1,4 +1,4 @@
-"""Two real nodes in separate processes exchange a haptic_msgs message and a service call."""
+"""Two real nodes in separate processes exchange a haptic_msgs message and an action goal."""
 
 import json
 import subprocess
@@ -6,8 +6,9 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from action_msgs.msg import GoalStatus
+from haptic_msgs.action import ExecuteGlance
 from haptic_msgs.msg import ContactEvent
-from haptic_msgs.srv import ExecuteGlance
 
 NODES = Path(__file__).resolve().parents[1] / "nodes"
 SERVER = [sys.executable, str(NODES / "echo_glance_server.py")]
@@ -18,15 +19,18 @@ def test_harness_node_talks_to_a_server_process(ros_graph):
     ros_graph.wait_for_nodes(["echo_glance_server"])
     events: list[ContactEvent] = []
     ros_graph.node.create_subscription(ContactEvent, "contact_events", events.append, 10)
-    client = ros_graph.client(ExecuteGlance, "execute_glance")
+    client = ros_graph.action_client(ExecuteGlance, "execute_glance")
     ros_graph.spin_until(
         lambda: ros_graph.node.count_publishers("contact_events") > 0, 10, "event publisher"
     )
 
-    res = ros_graph.call(client, ExecuteGlance.Request(zone="zone_2", x=-0.75, phi=0.3))
-    ros_graph.spin_until(lambda: len(events) == 1, 10, "the contact event")
+    feedback: list = []
+    res, status = ros_graph.run_action(client, ExecuteGlance.Goal(zone="zone_2", x=-0.75, phi=0.3),
+                                       feedback=lambda m: feedback.append(m.feedback))
+    ros_graph.spin_until(lambda: len(events) == 1 and feedback, 10, "the event and feedback")
 
-    assert res.outcome == ExecuteGlance.Response.SUCCESS
+    assert status == GoalStatus.STATUS_SUCCEEDED and res.outcome == ExecuteGlance.Result.SUCCESS
+    assert [f.tactile_max for f in feedback] == [-0.75]
     assert res.message == "zone_2 -0.75 0.3"
     image = np.frombuffer(bytes(res.pressure.data), dtype=np.float32).reshape(16, 16)
     assert np.all(image == np.float32(-0.75))
@@ -53,10 +57,11 @@ def test_two_node_processes_exchange_through_the_launcher(tmp_path, ros_graph):
     )
     result = json.loads(line[line.index("{"):])
     assert result == {
-        "outcome": ExecuteGlance.Response.SUCCESS,
+        "outcome": ExecuteGlance.Result.SUCCESS,
         "message": "zone_1 0.25 -0.5",
         "image_mean": 0.25,
         "event_type": ContactEvent.TACTILE,
         "event_value": -0.5,
         "event_source": "echo_glance_server",
+        "feedback": [0.25],
     }

@@ -17,4 +17,5 @@ def test_graph_monitor_lists_a_peer_node_topic_and_service(ros_graph):
     log = ros_graph.log("graph_monitor")
     assert "  /echo_glance_server" in log
     assert "  /contact_events [haptic_msgs/msg/ContactEvent]" in log
-    assert "  /execute_glance [haptic_msgs/srv/ExecuteGlance]" in log
+    assert "  /execute_glance [haptic_msgs/action/ExecuteGlance]" in log.split("actions (")[1]
+    assert "/_action/" not in log

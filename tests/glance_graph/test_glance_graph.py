@@ -7,13 +7,16 @@ import time
 
 import numpy as np
 import pytest
+from action_msgs.msg import GoalStatus
+from geometry_msgs.msg import PoseStamped
+from haptic_common.messages import msg_to_image, to_seconds
+from haptic_msgs.action import ExecuteGlance
 from haptic_msgs.msg import ControllerState, GlanceState
-from haptic_msgs.srv import ExecuteGlance, PlaceObject
-from haptic_sim.messages import msg_to_image, to_seconds
+from haptic_msgs.srv import PlaceObject
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 
-R = ExecuteGlance.Response
+R = ExecuteGlance.Result
 MAX_FORCE = 15.0  # glance_controller.yaml max_force
 
 
@@ -30,7 +33,7 @@ class Stack:
         self.joints: list[JointState] = []
         g.node.create_subscription(JointState, "joint_states", self.joints.append,
                                    qos_profile_sensor_data)
-        self.glance = g.client(ExecuteGlance, "execute_glance", timeout=30)
+        self.glance = g.action_client(ExecuteGlance, "execute_glance", timeout=30)
         self.place_client = g.client(PlaceObject, "sim/place_object", timeout=30)
         g.spin_until(lambda: len(self.joints) > 0, 20, "joint states")
 
@@ -43,9 +46,13 @@ class Stack:
         res = self.g.call(self.place_client, PlaceObject.Request(object=obj, zone=zone))
         assert res.success, res.message
 
-    def run(self, x: float, phi: float, zone: str = "zone_1") -> ExecuteGlance.Response:
-        return self.g.call(self.glance, ExecuteGlance.Request(zone=zone, x=x, phi=phi),
-                           timeout=60)
+    def run(self, x: float, phi: float, zone: str = "zone_1") -> ExecuteGlance.Result:
+        return self.g.run_action(self.glance, ExecuteGlance.Goal(zone=zone, x=x, phi=phi),
+                                 timeout=60)[0]
+
+    def start_glance(self, x: float, phi: float, zone: str = "zone_1", feedback=None):
+        return self.g.send_goal(self.glance, ExecuteGlance.Goal(zone=zone, x=x, phi=phi),
+                                feedback=feedback)
 
 
 def _share(pkg: str, rel: str) -> str:
@@ -99,27 +106,48 @@ def test_invalid_requests_are_rejected_without_motion(stack, zone, x, phi, why):
 
 def test_a_second_request_while_one_runs_is_busy(stack):
     stack.place("prism")
-    first = stack.glance.call_async(ExecuteGlance.Request(zone="zone_1", x=0.0, phi=0.0))
+    first = stack.start_glance(0.0, 0.0)
     time.sleep(0.3)
-    second = stack.g.call(stack.glance, ExecuteGlance.Request(zone="zone_1", x=0.1, phi=0.0))
-    assert second.outcome == R.BUSY
-    stack.g.spin_until(first.done, 60, "the first glance")
-    assert first.result().outcome == R.SUCCESS, first.result().message
+    second, status = stack.g.run_action(stack.glance, ExecuteGlance.Goal(zone="zone_1", x=0.1))
+    assert second.outcome == R.BUSY and status == GoalStatus.STATUS_ABORTED
+    res, status = stack.g.result(first, 60)
+    assert res.outcome == R.SUCCESS and status == GoalStatus.STATUS_SUCCEEDED, res.message
+
+
+def test_a_cancelled_glance_goes_back_up_and_ends_canceled(stack):
+    stack.place("cuboid")
+    poses: list[PoseStamped] = []
+    stack.g.node.create_subscription(PoseStamped, "current_pose", poses.append,
+                                     qos_profile_sensor_data)
+    feedback: list = []
+    handle = stack.start_glance(0.0, 0.0, feedback=lambda m: feedback.append(m.feedback))
+    stack.g.spin_until(lambda: any(f.phase == GlanceState.GO_DOWN for f in feedback), 30,
+                       "feedback from Go Down")
+    cancel = handle.cancel_goal_async()
+    stack.g.spin_until(cancel.done, 10, "the cancel answer")
+    res, status = stack.g.result(handle, 30)
+    assert status == GoalStatus.STATUS_CANCELED and res.outcome == R.CANCELED, res.message
+    assert "GO_DOWN" in res.message and len(res.pressure.data) == 0
+    assert feedback[-1].phase == GlanceState.GO_UP  # it went back up before it ended
+    stack.g.spin_until(lambda: len(poses) > 0, 5, "the measured pose")
+    # the arm stands at the approach height again: 0.10 m above the table top (0.75 m)
+    assert poses[-1].pose.position.z == pytest.approx(0.85, abs=0.005)
+    assert stack.run(0.0, 0.0).outcome == R.SUCCESS  # the next glance runs normally
 
 
 def test_killing_the_sim_mid_glance_errors_fast_and_a_restart_recovers(stack):
     stack.place("cuboid")
     states: list[GlanceState] = []
     stack.g.node.create_subscription(GlanceState, "glance/state", states.append, 10)
-    fut = stack.glance.call_async(ExecuteGlance.Request(zone="zone_1", x=0.0, phi=0.0))
+    handle = stack.start_glance(0.0, 0.0)
     stack.g.spin_until(lambda: any(s.state == GlanceState.GO_DOWN for s in states), 30,
                        "the glance to reach Go Down")
-    assert not fut.done()
     stack.g.kill("haptic_sim")
     killed = time.monotonic()
-    stack.g.spin_until(fut.done, 10, "the aborted glance")
+    res, status = stack.g.result(handle, 10)
     assert time.monotonic() - killed < 2.0
-    assert fut.result().outcome == R.ERROR and "lost" in fut.result().message
+    assert res.outcome == R.ERROR and "lost" in res.message
+    assert status == GoalStatus.STATUS_ABORTED
     t_dead = to_seconds(stack.joints[-1].header.stamp)
     stack.start_sim()  # a fresh sim: home pose, empty zones, sim time from 0
     # DDS keeps a SIGKILLed participant's endpoints until their lease expires: wait for the new
@@ -134,7 +162,7 @@ def test_killing_the_sim_mid_glance_errors_fast_and_a_restart_recovers(stack):
     stack.place("cuboid")
     for _ in range(5):  # the glance node may still be discovering the new sim: it says so
         res = stack.run(0.0, 0.0)
-        if not (res.outcome == R.ERROR and "no tactile data" in res.message):
+        if not (res.outcome == R.ERROR and "no data on" in res.message):
             break
     assert res.outcome == R.SUCCESS, res.message
 
@@ -144,6 +172,6 @@ def test_a_missing_controller_gets_a_clear_error(ros_graph):
                     params=[_share("haptic_sim", "config/sim.yaml")], parameters={"lockstep": True})
     ros_graph.start("glance_controller", "haptic_glance_controller", "glance_node",
                     params=[_share("haptic_glance_controller", "config/glance_controller.yaml")])
-    glance = ros_graph.client(ExecuteGlance, "execute_glance", timeout=30)
-    res = ros_graph.call(glance, ExecuteGlance.Request(zone="zone_1", x=0.0, phi=0.0))
+    glance = ros_graph.action_client(ExecuteGlance, "execute_glance", timeout=30)
+    res, _ = ros_graph.run_action(glance, ExecuteGlance.Goal(zone="zone_1", x=0.0, phi=0.0))
     assert res.outcome == R.ERROR and "no Cartesian controller" in res.message

@@ -9,13 +9,14 @@ from typing import TYPE_CHECKING
 import pytest
 
 if TYPE_CHECKING:
-    from haptic_sim.kinematics import Kinematics
+    from haptic_description.kinematics import Kinematics
     from haptic_sim.simulator import HapticSimulator
     from haptic_sim.world import WorldConfig
 
-PKG = Path(__file__).resolve().parents[2] / "ros_ws" / "src" / "haptic_sim"
-if str(PKG) not in sys.path:
-    sys.path.insert(0, str(PKG))
+SRC = Path(__file__).resolve().parents[2] / "ros_ws" / "src"
+for pkg in ("haptic_common", "haptic_description", "haptic_sim", "haptic_glance_controller"):
+    if str(SRC / pkg) not in sys.path:
+        sys.path.insert(0, str(SRC / pkg))
 
 
 @pytest.fixture(scope="session")
@@ -43,6 +44,6 @@ def shared_sim(config: WorldConfig) -> HapticSimulator:
 
 @pytest.fixture(scope="session")
 def kin(shared_sim: HapticSimulator) -> Kinematics:
-    from haptic_sim.kinematics import Kinematics
+    from haptic_description.kinematics import Kinematics
 
     return Kinematics(shared_sim.model)

@@ -4,14 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from haptic_sim.kinematics import (
-    PHI_LIMIT,
-    Kinematics,
-    mat_to_quat,
-    orientation_error,
-    quat_to_mat,
-    zone_sensor_pose,
-)
+from haptic_common.zones import PHI_LIMIT, mat_to_quat, zone_sensor_pose
+from haptic_description.kinematics import Kinematics, orientation_error, quat_to_mat
 from haptic_sim.simulator import HapticSimulator
 from haptic_sim.world import WorldConfig
 

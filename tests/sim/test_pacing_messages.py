@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from haptic_sim.messages import image_to_msg, msg_to_image, stamp, to_seconds
+from haptic_common.messages import image_to_msg, msg_to_image, stamp, to_seconds
 from haptic_sim.pacing import Pacer
 
 

@@ -5,8 +5,9 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
-from haptic_sim.glance_probe import glance
-from haptic_sim.kinematics import Kinematics, orientation_error, zone_sensor_pose
+from haptic_common.zones import zone_sensor_pose
+from haptic_description.kinematics import Kinematics, orientation_error
+from haptic_sim.render import glance
 from haptic_sim.simulator import HapticSimulator
 
 
@@ -109,9 +110,8 @@ def test_bad_placement_raises_and_changes_nothing(sim: HapticSimulator, args: tu
 
 
 def run_script(sim: HapticSimulator) -> tuple[np.ndarray, ...]:
-    kin = Kinematics(sim.model)
     sim.place_object("half_cylinder", "zone_1", dx=0.01)
-    r = glance(sim, kin, "zone_1", 0.1, 0.1 * np.pi, lift=False)
+    r = glance(sim, "zone_1", 0.1, 0.1 * np.pi, until_event=True)
     sim.step(50)
     q, qd, tau = sim.joint_state()
     f, t = sim.wrench()
@@ -133,9 +133,10 @@ def test_contact_is_stable_with_little_creep(sim: HapticSimulator) -> None:
     """Press the cuboid top 1 cm past contact (~7 N) for 1 s: no explosion, < 2 mm creep."""
     kin = Kinematics(sim.model)
     sim.place_object("cuboid", "zone_2")
-    r = glance(sim, kin, "zone_2", 0.0, 0.0, lift=False)
-    assert r.event == "tactile"
-    q, _ = kin.ik_matrix(zone_sensor_pose(sim.config.zones["zone_2"], 0.0, 0.0, r.height - 0.01),
+    r = glance(sim, "zone_2", 0.0, 0.0, until_event=True)
+    assert r.image is not None and r.image.max() >= 0.25  # the tactile event
+    height = r.sensor_pos[2] - sim.config.zones["zone_2"].origin[2]
+    q, _ = kin.ik_matrix(zone_sensor_pose(sim.config.zones["zone_2"], 0.0, 0.0, height - 0.01),
                          sim.command()[0])
     sim.set_command(q)
     sim.step(300)

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from haptic_sim.glance_probe import GlanceResult, glance
-from haptic_sim.kinematics import Kinematics
+from haptic_glance_controller.plain_loop import LoopResult
+from haptic_sim.render import glance
 from haptic_sim.simulator import HapticSimulator
 from haptic_sim.tactile import block_reduce, normalise, raster_order
 
@@ -55,7 +55,7 @@ def test_model_mapping_follows_documented_taxel_order(shared_sim: HapticSimulato
 
 
 @pytest.fixture(scope="module")
-def glances(shared_sim: HapticSimulator, kin: Kinematics) -> dict[str, GlanceResult]:
+def glances(shared_sim: HapticSimulator) -> dict[str, LoopResult]:
     out = {}
     for key, obj, x, phi, dx, dy in [("cuboid_top", "cuboid", 0.0, 0.0, 0.0, 0.0),
                                      ("cuboid_edge", "cuboid", 0.5, 0.2 * np.pi, 0.0, 0.0),
@@ -63,7 +63,7 @@ def glances(shared_sim: HapticSimulator, kin: Kinematics) -> dict[str, GlanceRes
                                      ("cuboid_shift", "cuboid", 0.0, 0.0, 0.07, -0.06)]:
         shared_sim.reset()
         shared_sim.place_object(obj, "zone_1", dx=dx, dy=dy)
-        out[key] = glance(shared_sim, kin, "zone_1", x, phi)
+        out[key] = glance(shared_sim, "zone_1", x, phi)
     shared_sim.place_object(None, "zone_1")
     return out
 
@@ -72,25 +72,25 @@ def columns_with_signal(img: np.ndarray, frac: float = 0.3) -> np.ndarray:
     return np.nonzero(img.max(axis=0) >= frac * img.max())[0]
 
 
-def test_cuboid_top_gives_a_full_image(glances: dict[str, GlanceResult]) -> None:
+def test_cuboid_top_gives_a_full_image(glances: dict[str, LoopResult]) -> None:
     r = glances["cuboid_top"]
-    assert r.event == "tactile"
+    assert r.result.outcome.name == "SUCCESS"
     assert (r.image >= 0.5 * r.image.max()).mean() > 0.95
-    assert r.contact_force < 5.0
+    assert r.result.event_force < 5.0
 
 
-def test_cuboid_edge_gives_a_line(glances: dict[str, GlanceResult]) -> None:
+def test_cuboid_edge_gives_a_line(glances: dict[str, LoopResult]) -> None:
     r = glances["cuboid_edge"]
-    assert r.event == "tactile" and r.contact_force < 5.0
+    assert r.result.outcome.name == "SUCCESS" and r.result.event_force < 5.0
     cols = columns_with_signal(r.image)
     assert len(cols) <= 2 and abs(cols.mean() - 7.5) <= 1.0  # through the pad centre
     line = r.image[:, cols].max(axis=1)
     assert (line > 0.3 * r.image.max()).sum() >= 15  # continuous along the edge, no dots
 
 
-def test_half_cylinder_gives_a_band(glances: dict[str, GlanceResult]) -> None:
+def test_half_cylinder_gives_a_band(glances: dict[str, LoopResult]) -> None:
     r = glances["half_cylinder"]
-    assert r.event == "tactile" and r.contact_force < 5.0
+    assert r.result.outcome.name == "SUCCESS" and r.result.event_force < 5.0
     cols = columns_with_signal(r.image, 0.1)
     assert 3 <= len(cols) <= 7 and abs(cols.mean() - 7.5) <= 1.0
     assert np.all(r.image[:, cols].max(axis=1) > 0.0)
@@ -99,11 +99,11 @@ def test_half_cylinder_gives_a_band(glances: dict[str, GlanceResult]) -> None:
     assert prof[cols].min() < 0.6 * prof.max()
 
 
-def test_shifted_cuboid_shows_taxel_orientation(glances: dict[str, GlanceResult]) -> None:
+def test_shifted_cuboid_shows_taxel_orientation(glances: dict[str, LoopResult]) -> None:
     """Cuboid moved +7 cm along zone x and -6 cm along zone y: only its corner is under the pad,
     which must show on the right columns (zone x ->) and the bottom rows (zone y up)."""
     img = glances["cuboid_shift"].image
-    assert glances["cuboid_shift"].event == "tactile"
+    assert glances["cuboid_shift"].result.outcome.name == "SUCCESS"
     rows, cols = np.nonzero(img > 0.1 * img.max())
     assert cols.min() >= 8 and rows.min() >= 8
     assert img[15, 15] > 0 and img[0, 0] == 0

@@ -5,6 +5,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
+from haptic_description import robot
 from haptic_sim import paths, world
 from haptic_sim.tactile import TactileArray
 
@@ -29,7 +30,7 @@ def model(config: world.WorldConfig) -> mujoco.MjModel:
 
 
 def test_description_is_found_and_compiles_alone() -> None:
-    path = paths.description_path()
+    path = robot.description_path()
     assert path.is_file()
     m = mujoco.MjModel.from_xml_path(str(path))
     assert m.nq == 7 and m.nu == 7
@@ -105,7 +106,7 @@ def test_tactile_plate_lies_on_the_sensing_face(model: mujoco.MjModel,
 def test_zones_and_objects(model: mujoco.MjModel, config: world.WorldConfig) -> None:
     assert len(config.zones) >= 2 and set(config.objects) == {
         "cuboid", "prism", "half_cylinder", "house"}
-    top = config.raw["table"]["top_height"]
+    top = config.table_top
     for z in config.zones.values():
         assert z.half_width == pytest.approx(0.10)
         assert z.origin[2] == pytest.approx(top)

@@ -10,10 +10,11 @@ import pytest
 import yaml
 from geometry_msgs.msg import WrenchStamped
 from haptic_bringup.graph_spec import share_dir
+from haptic_common.messages import msg_to_image, to_seconds
+from haptic_common.zones import zone_sensor_pose
+from haptic_description.kinematics import Kinematics
 from haptic_msgs.msg import JointImpedanceCommand
 from haptic_msgs.srv import GetSimInfo, PlaceObject, ResetSim
-from haptic_sim.kinematics import Kinematics, zone_sensor_pose
-from haptic_sim.messages import msg_to_image, to_seconds
 from haptic_sim.simulator import HapticSimulator
 from haptic_sim.world import WorldConfig
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data

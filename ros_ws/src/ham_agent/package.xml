@@ -8,11 +8,15 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
-  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>action_msgs</exec_depend>
   <exec_depend>haptic_msgs</exec_depend>
+  <exec_depend>haptic_common</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-h5py</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
   <!-- torch (pip): installed from PyPI by requirements.txt / the Dockerfile (no rosdep key). -->
 
   <test_depend>python3-pytest</test_depend>

@@ -22,7 +22,6 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "collect_dataset = ham_agent.collect:main",
             "dataset_collector = ham_agent.collector_node:main",
             "dataset_atlas = ham_agent.atlas:main",
             "ham_train = ham_agent.train:main",

@@ -9,7 +9,13 @@
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>haptic_msgs</exec_depend>
+  <exec_depend>haptic_sim</exec_depend>
+  <exec_depend>haptic_glance_controller</exec_depend>
+  <exec_depend>ham_agent</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+  <!-- mujoco (pip): collect_dataset records its version. The graphs run haptic_sim, haptic_glance_controller and ham_agent nodes. -->
 
   <test_depend>python3-pytest</test_depend>
 

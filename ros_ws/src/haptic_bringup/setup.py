@@ -24,6 +24,7 @@ setup(
         "console_scripts": [
             "haptic_launch = haptic_bringup.launcher:main",
             "graph_monitor = haptic_bringup.graph_monitor:main",
+            "collect_dataset = haptic_bringup.collect:main",
         ],
     },
 )

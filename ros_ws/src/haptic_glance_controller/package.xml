@@ -8,15 +8,17 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
-  <exec_depend>haptic_msgs</exec_depend>
-  <exec_depend>haptic_sim</exec_depend>
   <exec_depend>std_srvs</exec_depend>
+  <exec_depend>action_msgs</exec_depend>
+  <exec_depend>haptic_msgs</exec_depend>
+  <exec_depend>haptic_common</exec_depend>
+  <exec_depend>haptic_description</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
-  <!-- mujoco (pip): installed from PyPI by requirements.txt / the Dockerfile (no rosdep key). -->
+  <!-- mujoco (pip, through haptic_description): requirements.txt / the Dockerfile (no rosdep key). -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -7,6 +7,7 @@ find_package(builtin_interfaces REQUIRED)
 find_package(std_msgs REQUIRED)
 find_package(geometry_msgs REQUIRED)
 find_package(sensor_msgs REQUIRED)
+find_package(action_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/JointImpedanceCommand.msg"
@@ -15,12 +16,12 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ContactEvent.msg"
   "msg/GlanceState.msg"
   "msg/ObjectBelief.msg"
-  "srv/ExecuteGlance.srv"
   "srv/PlaceObject.srv"
   "srv/ResetSim.srv"
   "srv/GetSimInfo.srv"
-  "srv/IdentifyObject.srv"
-  DEPENDENCIES builtin_interfaces std_msgs geometry_msgs sensor_msgs
+  "action/ExecuteGlance.action"
+  "action/IdentifyObject.action"
+  DEPENDENCIES builtin_interfaces std_msgs geometry_msgs sensor_msgs action_msgs
 )
 
 ament_export_dependencies(rosidl_default_runtime)

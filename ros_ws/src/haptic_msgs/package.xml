@@ -4,8 +4,8 @@
   <name>haptic_msgs</name>
   <version>0.1.0</version>
   <description>Messages and services of the haptic-glance stack: joint-impedance commands,
-    Cartesian targets, contact events, controller and glance state, the haptic-glance service,
-    simulator services and the agent's identification service.</description>
+    Cartesian targets, contact events, controller and glance state, the haptic-glance and
+    identification actions, and the simulator's services.</description>
   <maintainer email="dev@haptic-glance.org">haptic-glance developers</maintainer>
   <license>Apache-2.0</license>
 
@@ -16,6 +16,7 @@
   <depend>std_msgs</depend>
   <depend>geometry_msgs</depend>
   <depend>sensor_msgs</depend>
+  <depend>action_msgs</depend>
 
   <exec_depend>rosidl_default_runtime</exec_depend>
   <member_of_group>rosidl_interface_packages</member_of_group>

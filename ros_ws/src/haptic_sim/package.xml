@@ -8,14 +8,20 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>haptic_msgs</exec_depend>
+  <exec_depend>haptic_common</exec_depend>
+  <exec_depend>haptic_description</exec_depend>
+  <exec_depend>haptic_glance_controller</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <!-- mujoco (pip): installed from PyPI by requirements.txt / the Dockerfile (no rosdep key). -->
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-pil</exec_depend>
+  <!-- mujoco (pip): installed from PyPI by requirements.txt / the Dockerfile (no rosdep key). haptic_glance_controller: the render tool runs the glance state machine. -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -3,7 +3,7 @@ from glob import glob
 from setuptools import find_packages, setup
 
 PACKAGE = "haptic_sim"
-DATA_DIRS = ['config', 'description']
+DATA_DIRS = ['config']
 
 setup(
     name=PACKAGE,

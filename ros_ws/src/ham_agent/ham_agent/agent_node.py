@@ -1,13 +1,16 @@
 """`ham_agent`: identifies the object in a zone online with a trained HAM.
 
-`identify_object(zone, num_glances)` loads the model trained for that many glances (shipped
-in ham_agent/models, or `models_dir`), and for each glance asks its location net for a pose,
-runs it with `execute_glance`, folds the pressure image (all-zero for a failed glance, as in
-the dataset) into the LSTM and publishes the belief on `ham/belief`; after the last glance
-it answers with the most probable object.
+The `identify_object` action (haptic_msgs/action/IdentifyObject, goal: zone, num_glances)
+loads the model trained for that many glances (shipped in ham_agent/models, or `models_dir`)
+and runs the HAM's episode step API (`begin`, `next_pose`, `step`: the same calls training
+makes on the dataset) against the robot: each pose runs as an `execute_glance` goal, and its
+pressure image (all-zero for a failed glance, as in the dataset) is folded into the LSTM.
+After each glance it publishes the belief (feedback and `ham/belief`); after the last it
+answers with the most probable object. A cancel stops after the current glance.
 
-Threads: the execute_glance client lives on a helper node spun by its own executor, so the
-service handler can wait for glances without starving anything (see glance_node.py).
+Threads: the execute_glance action client lives on a helper node (with the process's remaps)
+spun by its own executor, so the action's execute callback can wait for glances without
+starving anything (see haptic_common.spinning).
 """
 
 from __future__ import annotations
@@ -20,20 +23,22 @@ from pathlib import Path
 import numpy as np
 import rclpy
 import torch
+from haptic_common.messages import msg_to_image
+from haptic_common.spinning import ActionRejected, helper_node, run_action, spin_with_helper
+from haptic_common.zones import PHI_LIMIT
+from haptic_msgs.action import ExecuteGlance, IdentifyObject
 from haptic_msgs.msg import ObjectBelief
-from haptic_msgs.srv import ExecuteGlance, IdentifyObject
-from haptic_sim.messages import msg_to_image
-from haptic_sim.spinning import spin_with_helper
+from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 
 from .checkpoint import CheckpointError, load_checkpoint
-from .lookup import PHI_SCALE, normalise_pressure
+from .lookup import normalise_pressure
 from .model import HAM
 from .paths import default_models_dir
 from .train import model_name
 
-R = ExecuteGlance.Response
+R = ExecuteGlance.Result
 
 
 class GlanceFailed(RuntimeError):
@@ -55,11 +60,12 @@ class AgentNode(Node):
         self._models: dict[int, tuple[HAM, dict]] = {}
         self._lock = threading.Lock()  # one identification at a time
         self.pub = self.create_publisher(ObjectBelief, "ham/belief", 10)
-        self.io = Node(f"{self.get_name()}_io", context=self.context,
-                       use_global_arguments=False)
-        self.glance = self.io.create_client(ExecuteGlance, "execute_glance")
-        self.create_service(IdentifyObject, "identify_object", self._on_identify,
-                            callback_group=ReentrantCallbackGroup())
+        self.io = helper_node(self, "io")
+        self.glance = ActionClient(self.io, ExecuteGlance, "execute_glance")
+        self._server = ActionServer(self, IdentifyObject, "identify_object", self._on_identify,
+                                    goal_callback=lambda _g: GoalResponse.ACCEPT,
+                                    cancel_callback=lambda _h: CancelResponse.ACCEPT,
+                                    callback_group=ReentrantCallbackGroup())
         have = sorted(p.name for p in self.models_dir.glob("ham_g*.pt"))
         self.get_logger().info(f"identify_object ready; models in {self.models_dir}: "
                                f"{', '.join(have) or 'none'}; policy {self.policy}")
@@ -69,61 +75,88 @@ class AgentNode(Node):
             self._models[glances] = load_checkpoint(self.models_dir / model_name(glances, False))
         return self._models[glances]
 
-    def run_glance(self, zone: str, x: float, phi: float) -> ExecuteGlance.Response:
-        if not self.glance.wait_for_service(timeout_sec=5.0):
-            raise GlanceFailed("execute_glance is not available: is the glance controller up?")
-        done = threading.Event()
-        fut = self.glance.call_async(ExecuteGlance.Request(zone=zone, x=x, phi=phi))
-        fut.add_done_callback(lambda _f: done.set())
-        if not done.wait(self.glance_timeout):
-            self.glance.remove_pending_request(fut)
-            raise GlanceFailed(f"no answer from execute_glance in {self.glance_timeout:g} s")
-        res = fut.result()
-        if res.outcome in (R.INVALID, R.BUSY, R.ERROR):
+    def run_glance(self, zone: str, x: float, phi: float) -> ExecuteGlance.Result:
+        if not self.glance.wait_for_server(timeout_sec=5.0):
+            raise GlanceFailed("the execute_glance action is not available: is the glance "
+                               "controller up?")
+        try:
+            res, _ = run_action(self.glance, ExecuteGlance.Goal(zone=zone, x=x, phi=phi),
+                                self.glance_timeout)
+        except (TimeoutError, ActionRejected) as exc:
+            raise GlanceFailed(str(exc)) from exc
+        if res.outcome in (R.INVALID, R.BUSY, R.ERROR, R.CANCELED):
             raise GlanceFailed(f"glance x={x:+.2f} phi={phi:+.3f} failed: {res.message}")
         return res
 
     @torch.inference_mode()
-    def _on_identify(self, req: IdentifyObject.Request,
-                     res: IdentifyObject.Response) -> IdentifyObject.Response:
+    def _on_identify(self, goal_handle) -> IdentifyObject.Result:
+        req, res = goal_handle.request, IdentifyObject.Result()
         t0 = time.monotonic()
         n = int(req.num_glances) or self.default_glances
         if not self._lock.acquire(blocking=False):
             res.message = "busy: an identification is running"
+            goal_handle.abort()
             return res
+        cancelled = False
         try:
             model, meta = self.model(n)
             names = [str(o) for o in meta.get("objects", [])]
-            h, c = model.initial_state(1)
+            state = model.begin(1)
+            probs = None
             for k in range(n):
-                pose, _ = model.propose(h, greedy=self.policy == "greedy", generator=self.gen)
-                x, phi = float(pose[0, 0]), float(pose[0, 1]) * PHI_SCALE
+                if goal_handle.is_cancel_requested:
+                    cancelled = True
+                    break
+                pose, _, _ = model.next_pose(state, greedy=self.policy == "greedy",
+                                             generator=self.gen)
+                x, phi = float(pose[0, 0]), float(pose[0, 1]) * PHI_LIMIT
                 g = self.run_glance(req.zone, x, phi)
                 img = msg_to_image(g.pressure) if g.outcome == R.SUCCESS else np.zeros((16, 16))
                 p = normalise_pressure(torch.as_tensor(img, dtype=torch.float32).reshape(1, -1))
-                h, c = model.observe(p, pose, (h, c))
-                probs = model.classify(h).exp()[0]
+                state = model.step(state, p, pose)
+                probs = state.log_probs.exp()[0]
                 res.x.append(x)
                 res.phi.append(phi)
                 res.outcomes.append(int(g.outcome))
-                nxt, _ = model.propose(h, greedy=True)
-                self.pub.publish(ObjectBelief(
-                    zone=req.zone, glances_done=k + 1, glances_planned=n, class_names=names,
-                    probabilities=probs.tolist(), next_x=float(nxt[0, 0]),
-                    next_phi=float(nxt[0, 1]) * PHI_SCALE))
-            best = int(torch.argmax(probs))
-            res.success, res.label = True, names[best]
-            res.probabilities, res.class_names = probs.tolist(), names
-            res.message = f"{names[best]} (p = {float(probs[best]):.3f}) after {n} glances"
+                self._publish_belief(model, state, req.zone, k + 1, n, names, probs, goal_handle,
+                                     x, phi, int(g.outcome))
+            if probs is not None:
+                best = int(torch.argmax(probs))
+                res.label = names[best]
+                res.probabilities, res.class_names = probs.tolist(), names
+            if cancelled:
+                res.message = (f"cancelled after {len(res.x)} of {n} glances"
+                               + (f"; belief so far: {res.label}" if probs is not None else ""))
+            else:
+                res.success = True
+                res.message = (f"{res.label} (p = {max(res.probabilities):.3f}) "
+                               f"after {n} glances")
         except (CheckpointError, GlanceFailed) as exc:
             res.success, res.message = False, str(exc)
             self.get_logger().error(res.message)
         finally:
             self._lock.release()
         res.wall_time = time.monotonic() - t0
-        if res.success:
+        if cancelled:
+            goal_handle.canceled()
+        elif res.success:
             self.get_logger().info(f"{req.zone}: {res.message} ({res.wall_time:.1f} s)")
+            goal_handle.succeed()
+        else:
+            goal_handle.abort()
         return res
+
+    def _publish_belief(self, model: HAM, state, zone: str, done: int, planned: int,
+                        names: list[str], probs: torch.Tensor, goal_handle, x: float, phi: float,
+                        outcome: int) -> None:
+        nxt, _ = model.propose(state.h, greedy=True)
+        self.pub.publish(ObjectBelief(
+            zone=zone, glances_done=done, glances_planned=planned, class_names=names,
+            probabilities=probs.tolist(), next_x=float(nxt[0, 0]),
+            next_phi=float(nxt[0, 1]) * PHI_LIMIT))
+        goal_handle.publish_feedback(IdentifyObject.Feedback(
+            glances_done=done, glances_planned=planned, x=x, phi=phi, outcome=outcome,
+            class_names=names, probabilities=probs.tolist()))
 
 
 def main(args: list[str] | None = None) -> int:

@@ -2,8 +2,9 @@
 
 For each (object, x) row it is given it places the object with sim/place_object (simulation
 only; on a real robot the operator places it) and runs one glance per phi of the grid through
-execute_glance, in the paper's order, then writes the row as one part file (atomic). Rows whose
-part file exists are skipped, so a rerun continues where a killed run stopped.
+the execute_glance action, in the paper's order, then writes the row as one part file
+(atomic). Rows whose part file exists are skipped, so a rerun continues where a killed run
+stopped.
 
 Progress goes to stdout as `PROGRESS <glances done>` lines for the `collect_dataset` driver.
 Exit codes: 0 done, 1 the graph failed (service missing, ERROR outcomes), 2 bad arguments.
@@ -19,14 +20,16 @@ from pathlib import Path
 
 import numpy as np
 import rclpy
-from haptic_msgs.srv import ExecuteGlance, GetSimInfo, PlaceObject
-from haptic_sim.messages import msg_to_image, to_seconds
-from haptic_sim.spinning import call
+from haptic_common.messages import msg_to_image, to_seconds
+from haptic_common.spinning import ActionRejected, call, run_action
+from haptic_msgs.action import ExecuteGlance
+from haptic_msgs.srv import GetSimInfo, PlaceObject
+from rclpy.action import ActionClient
 from rclpy.node import Node
 
 from .dataset import DatasetError, DatasetSpec, Row, part_path, save_row
 
-R = ExecuteGlance.Response
+R = ExecuteGlance.Result
 RETRIES = 2  # per glance, for outcomes that say nothing about the object (ERROR, BUSY)
 
 
@@ -39,15 +42,16 @@ class Collector:
 
     def __init__(self, node: Node, timeout: float) -> None:
         self.node, self.timeout = node, timeout
-        self.glance = node.create_client(ExecuteGlance, "execute_glance")
+        self.glance = ActionClient(node, ExecuteGlance, "execute_glance")
         self.place = node.create_client(PlaceObject, "sim/place_object")
         self.info = node.create_client(GetSimInfo, "sim/info")
         self.placed: tuple[str, str] | None = None
 
     def wait(self, wait_s: float) -> None:
-        for client, name in ((self.glance, "execute_glance"), (self.place, "sim/place_object")):
-            if not client.wait_for_service(timeout_sec=wait_s):
-                raise GraphFailure(f"service '{name}' not available after {wait_s:g} s")
+        if not self.glance.wait_for_server(timeout_sec=wait_s):
+            raise GraphFailure(f"action 'execute_glance' not available after {wait_s:g} s")
+        if not self.place.wait_for_service(timeout_sec=wait_s):
+            raise GraphFailure(f"service 'sim/place_object' not available after {wait_s:g} s")
 
     def call(self, client, request, timeout: float | None = None):
         try:
@@ -70,10 +74,14 @@ class Collector:
             raise GraphFailure(f"placing {obj} in {zone} failed: {res.message}")
         self.placed = (obj, zone)
 
-    def glance_once(self, zone: str, x: float, phi: float) -> ExecuteGlance.Response:
+    def glance_once(self, zone: str, x: float, phi: float) -> ExecuteGlance.Result:
         last = None
         for _ in range(RETRIES + 1):
-            res = self.call(self.glance, ExecuteGlance.Request(zone=zone, x=x, phi=phi))
+            try:
+                res, _ = run_action(self.glance, ExecuteGlance.Goal(zone=zone, x=x, phi=phi),
+                                    self.timeout, node=self.node)
+            except (TimeoutError, ActionRejected) as exc:
+                raise GraphFailure(str(exc)) from exc
             if res.outcome == R.INVALID:
                 raise DatasetError(f"the glance controller refuses grid pose x={x} phi={phi}: "
                                    f"{res.message}")

@@ -39,6 +39,7 @@ from typing import Any
 
 import numpy as np
 import yaml
+from haptic_common.zones import PHI_LIMIT, X_LIMIT
 
 FORMAT = "haptic-glance-dataset"
 FORMAT_VERSION = 1
@@ -91,9 +92,9 @@ class DatasetSpec:
             a = np.asarray(v)
             if a.size < 1 or not np.isfinite(a).all() or (np.diff(a) <= 0).any():
                 raise DatasetError(f"grid {name} must be finite and ascending, got {v}")
-        if min(self.x) < -1.0 or max(self.x) > 1.0:
+        if max(abs(v) for v in self.x) > X_LIMIT:
             raise DatasetError(f"grid x must lie in [-1, 1], got {min(self.x)}..{max(self.x)}")
-        if max(abs(p) for p in self.phi) > 0.3 * math.pi + 1e-9:
+        if max(abs(p) for p in self.phi) > PHI_LIMIT + 1e-9:
             raise DatasetError("grid phi must lie in [-0.3 pi, 0.3 pi]")
 
     @property

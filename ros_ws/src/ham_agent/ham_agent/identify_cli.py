@@ -9,14 +9,17 @@ missing or an identification fails, 0 otherwise (wrong answers are reported, not
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 
 import rclpy
-from haptic_msgs.srv import ExecuteGlance, IdentifyObject, PlaceObject
-from haptic_sim.spinning import call
+from haptic_common.spinning import ActionRejected, call, run_action
+from haptic_msgs.action import ExecuteGlance, IdentifyObject
+from haptic_msgs.srv import PlaceObject
+from rclpy.action import ActionClient
 from rclpy.node import Node
 
-OUTCOMES = {v: k for k, v in vars(ExecuteGlance.Response).items()
+OUTCOMES = {v: k for k, v in vars(ExecuteGlance.Result).items()
             if k.isupper() and isinstance(v, int)}
 
 
@@ -32,32 +35,34 @@ def main(argv: list[str] | None = None) -> int:
     node = Node("identify_cli")
     right = 0
     try:
-        ident = node.create_client(IdentifyObject, "identify_object")
+        ident = ActionClient(node, IdentifyObject, "identify_object")
         place = node.create_client(PlaceObject, "sim/place_object")
-        for client, name in ((ident, "identify_object"), (place, "sim/place_object")):
-            if not client.wait_for_service(timeout_sec=30.0):
-                print(f"identify_cli: {name} not available", file=sys.stderr)
-                return 1
+        if not ident.wait_for_server(timeout_sec=30.0):
+            print("identify_cli: the identify_object action is not available", file=sys.stderr)
+            return 1
+        if not place.wait_for_service(timeout_sec=30.0):
+            print("identify_cli: sim/place_object not available", file=sys.stderr)
+            return 1
         for obj in args.objects:
             res = call(node, place, PlaceObject.Request(object=obj, zone=args.zone), 30.0)
             if not res.success:
                 print(f"identify_cli: placing {obj}: {res.message}", file=sys.stderr)
                 return 1
-            res = call(node, ident, IdentifyObject.Request(zone=args.zone,
+            res, _ = run_action(ident, IdentifyObject.Goal(zone=args.zone,
                                                            num_glances=args.glances),
-                       args.timeout)
+                                args.timeout, node=node)
             if not res.success:
                 print(f"identify_cli: {obj}: {res.message}", file=sys.stderr)
                 return 1
             right += res.label == obj
             p = max(res.probabilities)
-            poses = ", ".join(f"({x:+.2f}, {phi / 3.14159265:+.2f}pi {OUTCOMES[o][0]})"
+            poses = ", ".join(f"({x:+.2f}, {phi / math.pi:+.2f}pi {OUTCOMES[o][0]})"
                               for x, phi, o in zip(res.x, res.phi, res.outcomes, strict=True))
             print(f"{obj:>13}: identified as {res.label:<13} p={p:.2f} "
                   f"{'RIGHT' if res.label == obj else 'WRONG'}  {res.wall_time:.1f} s  "
                   f"glances (x, phi, outcome): {poses}", flush=True)
         print(f"identify_cli: {right}/{len(args.objects)} right", flush=True)
-    except TimeoutError as exc:
+    except (TimeoutError, ActionRejected) as exc:
         print(f"identify_cli: {exc}", file=sys.stderr)
         return 1
     finally:

@@ -9,14 +9,13 @@ contact at this pose", which is what the robot would report, plus the pose itsel
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import torch
+from haptic_common.zones import PHI_LIMIT
 
 from .dataset import GlanceDataset
 
-PHI_SCALE = 0.3 * math.pi  # rad per unit of normalised phi
+PHI_SCALE = PHI_LIMIT  # rad per unit of normalised phi (the pose space's +-0.3 pi)
 
 
 def normalise_pressure(p: torch.Tensor) -> torch.Tensor:

@@ -116,6 +116,15 @@ class Episode:
 Sensor = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 
 
+@dataclass
+class EpisodeState:
+    """Where an episode stands: the LSTM state and, once classified, the belief."""
+
+    h: torch.Tensor  # (B, core_hidden)
+    c: torch.Tensor
+    log_probs: torch.Tensor | None = None  # (B, C) after the last glance, if classified
+
+
 class HAM(nn.Module):
     def __init__(self, c: HamConfig | None = None) -> None:
         super().__init__()
@@ -164,27 +173,48 @@ class HAM(nn.Module):
         """Fold one glance (normalised pressure (B, 256), pose (B, 2)) into the core state."""
         return self.core(self.glimpse(pressure, pose), state)
 
+    # ------------------------------------------------------------------ the step API
+    # One episode, glance by glance: begin -> (next_pose -> the robot or the dataset glances
+    # there -> step) x N. Training (forward, on the dataset) and the online agent (the robot)
+    # run exactly these calls.
+    def begin(self, batch: int) -> EpisodeState:
+        return EpisodeState(*self.initial_state(batch))
+
+    def next_pose(self, state: EpisodeState, *, random_policy: bool = False,
+                  greedy: bool = False, generator: torch.Generator | None = None
+                  ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """The pose (B, 2) to glance at next (x, phi / 0.3 pi), its log-density (B,) (0 when
+        greedy or random) and the baseline's predicted reward (B,) from the same state."""
+        if random_policy:
+            b = state.h.shape[0]
+            pose, lp = torch.rand((b, 2), generator=generator) * 2.0 - 1.0, torch.zeros(b)
+        else:
+            pose, lp = self.propose(state.h, greedy=greedy, generator=generator)
+        return pose, lp, self.baseline(state.h.detach()).squeeze(-1)
+
+    def step(self, state: EpisodeState, pressure: torch.Tensor, pose: torch.Tensor, *,
+             classify: bool = True) -> EpisodeState:
+        """Fold one glance (normalised pressure (B, 256) at `pose`) in; classify if asked."""
+        h, c = self.observe(pressure, pose, (state.h, state.c))
+        return EpisodeState(h, c, self.classify(h) if classify else None)
+
     def forward(self, sensor: Sensor, labels: torch.Tensor, glances: int, *,
                 random_policy: bool = False, greedy: bool = False,
                 generator: torch.Generator | None = None, every_glance: bool = False) -> Episode:
         """Run `glances` glances on the objects `labels` through `sensor`; `every_glance`
         also classifies after each glance (evaluation), not only after the last."""
-        b = labels.shape[0]
-        h, c = self.initial_state(b)
+        state = self.begin(labels.shape[0])
         log_pi, baselines, poses, by_glance = [], [], [], []
         for _ in range(glances):
-            if random_policy:
-                pose = torch.rand((b, 2), generator=generator) * 2.0 - 1.0
-                lp = torch.zeros(b)
-            else:
-                pose, lp = self.propose(h, greedy=greedy, generator=generator)
-            baselines.append(self.baseline(h.detach()).squeeze(-1))
-            h, c = self.observe(sensor(labels, pose), pose, (h, c))
+            pose, lp, base = self.next_pose(state, random_policy=random_policy, greedy=greedy,
+                                            generator=generator)
+            baselines.append(base)
+            state = self.step(state, sensor(labels, pose), pose, classify=every_glance)
             if every_glance:
-                by_glance.append(self.classify(h))
+                by_glance.append(state.log_probs)
             log_pi.append(lp)
             poses.append(pose)
-        final = by_glance[-1] if every_glance else self.classify(h)
+        final = by_glance[-1] if every_glance else self.classify(state.h)
         lpg = torch.stack(by_glance, dim=1) if every_glance else final[:, None]
         return Episode(final, lpg, torch.stack(log_pi, 1), torch.stack(baselines, 1),
                        torch.stack(poses, 1))

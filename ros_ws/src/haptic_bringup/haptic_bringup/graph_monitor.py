@@ -10,6 +10,7 @@ from __future__ import annotations
 import sys
 
 import rclpy
+from rclpy.action import get_action_names_and_types
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
@@ -57,17 +58,20 @@ class GraphMonitor(Node):
         topics = [
             (name, types)
             for name, types in self.get_topic_names_and_types()
-            if name not in ("/rosout", "/parameter_events")
+            if name not in ("/rosout", "/parameter_events") and "/_action/" not in name
         ]
         lines.append(f"topics ({len(topics)}):")
         lines += [f"  {name} [{', '.join(types)}]" for name, types in sorted(topics)]
         services = [
             (name, types)
             for name, types in self.get_service_names_and_types()
-            if name.rsplit("/", 1)[-1] not in _NODE_INFRA_SERVICES
+            if name.rsplit("/", 1)[-1] not in _NODE_INFRA_SERVICES and "/_action/" not in name
         ]
         lines.append(f"services ({len(services)}):")
         lines += [f"  {name} [{', '.join(types)}]" for name, types in sorted(services)]
+        actions = get_action_names_and_types(self)
+        lines.append(f"actions ({len(actions)}):")
+        lines += [f"  {name} [{', '.join(types)}]" for name, types in sorted(actions)]
         return "\n".join(lines)
 
     def report(self) -> None:

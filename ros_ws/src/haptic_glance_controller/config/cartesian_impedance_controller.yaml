@@ -1,13 +1,10 @@
-# Every value, its unit and why: the DEFAULTS dict in haptic_glance_controller/impedance_control.py.
+# Every value, its unit and why: the DEFAULTS dict in haptic_glance_controller/impedance_control.py
+# (tests/foundation/test_constants.py keeps the two equal). The default joint gains and their
+# limits are the robot's: haptic_description/config/robot.yaml (override here per deployment).
 # Node-only: world_frame/base_frame (poses are accepted in either), state_rate (Hz wall,
-# controller/state + current_pose), watchdog_timeout (s wall without joint states -> ERROR).
+# controller/state + current_pose, and the stale-joint-state check).
 cartesian_impedance_controller:
   ros__parameters:
-    control_period: 0.008
-    stiffness: [300.0, 300.0, 150.0, 150.0, 60.0, 40.0, 20.0]
-    damping: [20.0, 20.0, 10.0, 10.0, 4.0, 3.0, 1.5]
-    max_stiffness: [5000.0, 5000.0, 5000.0, 5000.0, 2000.0, 2000.0, 2000.0]
-    max_damping: [100.0, 100.0, 50.0, 50.0, 10.0, 10.0, 5.0]
     max_linear_velocity: 0.25
     max_linear_acceleration: 1.0
     max_angular_velocity: 1.0
@@ -18,7 +15,7 @@ cartesian_impedance_controller:
     reach_orientation_tolerance: 0.01
     restart_orientation_tolerance: 0.05
     reach_velocity_tolerance: 0.01
-    state_timeout: 0.1
+    state_timeout: 0.5
     velocity_feedforward: true
     ik_damping: 0.05
     ik_max_iter: 50
@@ -27,4 +24,3 @@ cartesian_impedance_controller:
     world_frame: world
     base_frame: lwr_base
     state_rate: 100.0
-    watchdog_timeout: 1.0

@@ -1,4 +1,7 @@
-# Every value, its unit and why: the DEFAULTS dict in haptic_glance_controller/glance_machine.py.
+# Every value, its unit and why: the DEFAULTS dict in haptic_glance_controller/glance_machine.py
+# (tests/foundation/test_constants.py keeps the two equal). move_stiffness defaults to the robot's
+# stiffness (haptic_description/config/robot.yaml); the pose space (x, phi limits) and the zones
+# are haptic_common's (zones.py, config/zones.yaml).
 # Node-only: sensor_watchdog_timeout (s wall without tactile/F-T data during a glance -> ERROR).
 glance_controller:
   ros__parameters:
@@ -21,7 +24,6 @@ glance_controller:
     move_angular_acceleration: 4.0
     lift_linear_velocity: 0.1
     lift_linear_acceleration: 0.5
-    move_stiffness: [300.0, 300.0, 150.0, 150.0, 60.0, 40.0, 20.0]
     move_damping: [30.0, 30.0, 15.0, 15.0, 6.0, 4.5, 2.25]
     probe_stiffness: [120.0, 120.0, 60.0, 60.0, 24.0, 16.0, 8.0]
     probe_damping: [12.6, 12.6, 6.3, 6.3, 2.5, 1.9, 0.95]
@@ -29,7 +31,6 @@ glance_controller:
     go_down_timeout: 10.0
     go_up_timeout: 4.0
     state_latency_guard: 0.1
-    x_limits: [-1.0, 1.0]
-    phi_limits: [-0.9424777960769379, 0.9424777960769379]
     world_frame: world
+    zones_file: ""              # empty: the installed haptic_common/config/zones.yaml
     sensor_watchdog_timeout: 1.0

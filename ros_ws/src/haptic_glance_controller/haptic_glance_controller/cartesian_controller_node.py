@@ -4,8 +4,10 @@ In the style of FZI's cartesian_controllers: PoseStamped / haptic_msgs/Cartesian
 joint states as feedback; the per-cycle logic (interpolation, IK on the shared robot description,
 deviation monitoring) is plain Python in impedance_control.py. One control cycle runs per
 received joint state, so the driver's rate (the FRI cycle) paces the loop, and the trajectory
-runs on the driver's stamps (sim time in simulation). A wall-clock watchdog catches a silent
-driver, which would otherwise freeze sim time and hide its own staleness.
+runs on the driver's stamps (sim time in simulation). The force stop of probing motions runs in
+the core too (at the control rate). A wall-clock timer asks the core whether the last joint
+state is older than ``state_timeout`` (its stamp + the wall time since it arrived): a silent
+driver also freezes sim time, which would hide its own staleness.
 """
 
 from __future__ import annotations
@@ -18,9 +20,9 @@ import mujoco
 import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseStamped, WrenchStamped
+from haptic_common.messages import msg_to_pose, pose_to_msg, to_seconds
+from haptic_description.kinematics import Kinematics
 from haptic_msgs.msg import CartesianTarget, ContactEvent, ControllerState, JointImpedanceCommand
-from haptic_sim.kinematics import DEFAULT_JOINTS, Kinematics
-from haptic_sim.messages import msg_to_pose, pose_to_msg, to_seconds
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -28,7 +30,7 @@ from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from .impedance_control import DEFAULTS, CartesianImpedanceController, ControllerParams, State
+from .impedance_control import DEFAULTS, CartesianImpedanceController, ControllerParams
 
 
 class CartesianControllerNode(Node):
@@ -40,16 +42,11 @@ class CartesianControllerNode(Node):
         self.world_frame = self.declare_parameter("world_frame", "world").value
         self.base_frame = self.declare_parameter("base_frame", "lwr_base").value
         state_rate = float(self.declare_parameter("state_rate", 100.0).value)
-        self.watchdog_timeout = float(self.declare_parameter("watchdog_timeout", 1.0).value)
         self.kin = Kinematics.from_description()
         self.ctrl = CartesianImpedanceController(self.kin, ControllerParams.from_dict(params))
-        self.joint_names = list(DEFAULT_JOINTS)
+        self.joint_names = list(self.kin.joint_names)
         self._base = _body_pose(self.kin.model, "lwr_base")  # world <- base, fixed
         self._rx_wall: float | None = None
-        self._force: np.ndarray | None = None  # latest F/T force [N], sensor frame
-        self._force_limit = 0.0  # [N] of the running motion, 0 = off
-        self._force_tare: np.ndarray | None = None
-        self._last_force_limit = 0.0
         self._stamp = None
         self._q: np.ndarray | None = None
         self._last_state = -1
@@ -99,15 +96,12 @@ class CartesianControllerNode(Node):
             self.get_logger().warning("joint_states time went backwards: driver restarted, "
                                       "controller reset")
             self.ctrl.reset()
-            self._force = self._force_tare = None
-            self._force_limit = 0.0
         self._rx_wall, self._stamp, self._q = time.monotonic(), msg.header.stamp, q
         self._cycle()
 
     def _cycle(self) -> None:
         """One control cycle on the last measured state: command out, events, state."""
         t = to_seconds(self._stamp)
-        self._check_force()
         cmd = self.ctrl.update(self._q, t, t)
         if cmd is not None:
             out = JointImpedanceCommand(name=self.joint_names, position=cmd.q.tolist(),
@@ -132,28 +126,7 @@ class CartesianControllerNode(Node):
 
     def _on_wrench(self, msg: WrenchStamped) -> None:
         f = msg.wrench.force
-        self._force = np.array([f.x, f.y, f.z])
-
-    def _check_force(self) -> None:
-        """The force stop of a probing motion, at the control rate: a stop decided one hop
-        away (the glance node) comes several cycles late, and a housing contact stiffens fast."""
-        if (self._force_limit <= 0.0 or self._force is None or self._force_tare is None
-                or self.ctrl.state != State.MOVING):
-            return
-        contact = float(np.linalg.norm(self._force - self._force_tare))
-        if contact > self._force_limit:
-            self.ctrl.stop(f"contact force {contact:.1f} N > {self._force_limit:g} N")
-            self._force_limit = 0.0
-            st = self.ctrl.status()
-            ev = ContactEvent(type=ContactEvent.HIGH_FORCE, source=self.get_name(),
-                              value=contact, threshold=float(self._last_force_limit))
-            if st.actual_pos is not None:
-                ev.sensor_pose = pose_to_msg(st.actual_pos, st.actual_quat)
-            ev.wrench.force.x, ev.wrench.force.y, ev.wrench.force.z = self._force.tolist()
-            ev.header.frame_id = self.world_frame
-            ev.header.stamp = self._stamp
-            self.pub_event.publish(ev)
-            self.get_logger().warning(f"HIGH_FORCE {contact:.1f} N: motion stopped")
+        self.ctrl.observe_force((f.x, f.y, f.z))
 
     def _on_target(self, msg: CartesianTarget) -> None:
         try:
@@ -164,16 +137,8 @@ class CartesianControllerNode(Node):
             now = to_seconds(self._stamp) if self._stamp is not None else -math.inf
             self.ctrl.set_target(pos, quat, limits,
                                  list(msg.joint_stiffness) or None, list(msg.joint_damping) or None,
-                                 msg.deviation_threshold or None, now=now)
-            limit = float(msg.max_contact_force)
-            if not (math.isfinite(limit) and limit >= 0.0):
-                raise ValueError(f"max_contact_force must be >= 0, got {limit}")
-            # Tare at the first probing target after a non-probing one: a probing sequence
-            # (fast then slow descent) keeps one tare, so a target that follows a force stop
-            # stops again at once instead of re-taring with the contact force included.
-            if limit > 0.0 and self._last_force_limit == 0.0:
-                self._force_tare = self._force
-            self._force_limit = self._last_force_limit = limit
+                                 msg.deviation_threshold or None, now=now,
+                                 max_contact_force=float(msg.max_contact_force))
         except ValueError as exc:
             self.get_logger().error(f"target rejected: {exc}")
             self.ctrl.message = f"target rejected: {exc}"
@@ -191,10 +156,11 @@ class CartesianControllerNode(Node):
         return res
 
     def _on_timer(self) -> None:
-        stale = self._rx_wall is None or time.monotonic() - self._rx_wall > self.watchdog_timeout
-        if stale and self.ctrl.state in (State.MOVING, State.REACHED, State.STOPPED):
-            self.ctrl.fault(f"no joint states for {self.watchdog_timeout:g} s (driver lost?)")
-            self.get_logger().error(self.ctrl.message)
+        if self._rx_wall is not None:
+            now = to_seconds(self._stamp) + (time.monotonic() - self._rx_wall)
+            before = self.ctrl.state
+            if not self.ctrl.check_state_age(now) and before != self.ctrl.state:
+                self.get_logger().error(self.ctrl.message)
         self._publish_state()
 
     # ------------------------------------------------------------------ outputs
@@ -217,14 +183,19 @@ class CartesianControllerNode(Node):
         self._publish_pose()
 
     def _publish_deviation(self, ev) -> None:
-        msg = ContactEvent(type=ContactEvent.DEVIATION, source=self.get_name(),
-                           value=float(ev.value), threshold=float(ev.threshold),
+        force = ev.kind == "high_force"
+        msg = ContactEvent(type=ContactEvent.HIGH_FORCE if force else ContactEvent.DEVIATION,
+                           source=self.get_name(), value=float(ev.value),
+                           threshold=float(ev.threshold),
                            sensor_pose=pose_to_msg(ev.actual_pos, ev.actual_quat))
+        if ev.force is not None:
+            msg.wrench.force.x, msg.wrench.force.y, msg.wrench.force.z = ev.force.tolist()
         msg.header.frame_id = self.world_frame
         msg.header.stamp = self._stamp
         self.pub_event.publish(msg)
-        self.get_logger().warning(f"DEVIATION {ev.value * 1e3:.1f} mm > "
-                                  f"{ev.threshold * 1e3:.1f} mm: motion stopped")
+        what = (f"HIGH_FORCE {ev.value:.1f} N > {ev.threshold:g} N" if force else
+                f"DEVIATION {ev.value * 1e3:.1f} mm > {ev.threshold * 1e3:.1f} mm")
+        self.get_logger().warning(f"{what}: motion stopped")
 
 
 def _body_pose(model: mujoco.MjModel, body: str) -> tuple[np.ndarray, np.ndarray]:

@@ -12,12 +12,14 @@ import argparse
 import sys
 
 import rclpy
-from haptic_msgs.srv import ExecuteGlance, PlaceObject
-from haptic_sim.messages import msg_to_image
-from haptic_sim.spinning import call
+from haptic_common.messages import msg_to_image
+from haptic_common.spinning import ActionRejected, call, run_action
+from haptic_msgs.action import ExecuteGlance
+from haptic_msgs.srv import PlaceObject
+from rclpy.action import ActionClient
 from rclpy.node import Node
 
-OUTCOMES = {v: k for k, v in vars(ExecuteGlance.Response).items()
+OUTCOMES = {v: k for k, v in vars(ExecuteGlance.Result).items()
             if k.isupper() and isinstance(v, int)}
 
 
@@ -34,9 +36,9 @@ def main(argv: list[str] | None = None) -> int:
     rclpy.init(args=ros_args)
     node = Node("glance_cli")
     try:
-        glance = node.create_client(ExecuteGlance, "execute_glance")
-        if not glance.wait_for_service(timeout_sec=args.timeout):
-            print("glance_cli: execute_glance not available", file=sys.stderr)
+        glance = ActionClient(node, ExecuteGlance, "execute_glance")
+        if not glance.wait_for_server(timeout_sec=args.timeout):
+            print("glance_cli: the execute_glance action is not available", file=sys.stderr)
             return 1
         if args.object:
             place = node.create_client(PlaceObject, "sim/place_object")
@@ -49,18 +51,18 @@ def main(argv: list[str] | None = None) -> int:
             if not res.success:
                 return 1
         for x, phi in zip(args.x, args.phi, strict=True):
-            res = call(node, glance, ExecuteGlance.Request(zone=args.zone, x=x, phi=phi),
-                       args.timeout)
+            res, _ = run_action(glance, ExecuteGlance.Goal(zone=args.zone, x=x, phi=phi),
+                                args.timeout, node=node)
             line = (f"glance x={x:+.2f} phi={phi:+.3f}: {OUTCOMES.get(res.outcome, res.outcome)}"
                     f" peak {res.peak_force:.1f} N, {res.wall_time:.2f} s wall")
-            if res.outcome == ExecuteGlance.Response.SUCCESS:
+            if res.outcome == ExecuteGlance.Result.SUCCESS:
                 img = msg_to_image(res.pressure)
                 line += f", {int((img > 0.05).sum())} taxels, max {img.max():.2f}"
             else:
                 line += f" ({res.message})"
             print(line, flush=True)
-    except TimeoutError:
-        print("glance_cli: a service call timed out", file=sys.stderr)
+    except (TimeoutError, ActionRejected) as exc:
+        print(f"glance_cli: {exc}", file=sys.stderr)
         return 1
     finally:
         node.destroy_node()

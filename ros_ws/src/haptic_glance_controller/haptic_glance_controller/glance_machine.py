@@ -21,17 +21,23 @@ this tick's sample as the event sample, publish transitions, answer the service)
     DONE = the glance ran to the end (outcome SUCCESS/HIGH_FORCE/DEVIATION/NO_CONTACT/TIMEOUT of
     Go Down); FAILED = aborted (the arm is left where the controller holds it).
 
-Why this descent profile: glance_probe measured the force at the tactile event vs speed
-(notes: 2 cm/s -> 1.5-2.7 N, 5 cm/s -> 4-7 N, 10 cm/s -> 9-15 N), so the descent is 3 cm/s
-wherever the pad (tilted: its lowest housing corner) can meet an object, and 5 cm/s above
-(3 cm/s: ~2 N peak, and the descent dominates a glance's time, which the dataset's 6724
-glances pay for).
+Why this descent profile: the first release's bare-MuJoCo probe measured the force at the tactile
+event vs speed (notes: 2 cm/s -> 1.5-2.7 N, 5 cm/s -> 4-7 N, 10 cm/s -> 9-15 N), so the descent is 3
+cm/s wherever the pad (tilted: its lowest housing corner) can meet an object, and 5 cm/s above (3
+cm/s: ~2 N peak, and the descent dominates a glance's time, which the dataset's 6724 glances pay
+for).
 
-A REACHED report counts for the motion last sent only after the controller was seen MOVING, or
-``state_latency_guard`` after sending (state topics lag a request by a few ms in ROS).
 
-``DEFAULTS`` below is the suggested parameter set (copy to YAML); heights are of the pad face
-centre above the zone surface (glance_probe / world.yaml ``glance:``).
+Controller reports lag a request by a few lockstep cycles in ROS, so the machine filters them:
+- acknowledgement: REACHED / STOPPED count only once the controller reports the target last
+  sent (``controller_target``; a zero-length move reaches at once and may never show MOVING);
+- a REACHED report counts for the motion last sent only after the controller was seen MOVING, or
+  ``state_latency_guard`` after sending;
+- late events: the controller's HIGH_FORCE stop counts only in Go Down (a late report of the
+  stop that ended Go Down must not end Go Up too).
+
+``DEFAULTS`` below is the parameter set (the node's YAML restates it; a test keeps them equal);
+heights are of the pad face centre above the zone surface.
 """
 
 from __future__ import annotations
@@ -43,7 +49,8 @@ from enum import IntEnum
 from typing import Any
 
 import numpy as np
-from haptic_sim.kinematics import PHI_LIMIT, ZoneLike, mat_to_quat, zone_sensor_pose
+from haptic_common.zones import Zone, mat_to_quat, validate_glance, zone_sensor_pose
+from haptic_description.robot import default_robot
 
 from .impedance_control import State as ControllerState
 from .trajectory import CartesianTrajectory, MotionLimits
@@ -69,9 +76,10 @@ DEFAULTS: dict[str, Any] = {
     "move_angular_acceleration": 4.0,  # rad/s^2
     "lift_linear_velocity": 0.1,   # m/s: Go Up (leaves contact gently)
     "lift_linear_acceleration": 0.5,  # m/s^2: at 1.0 the pad swayed 3 mm sideways leaving contact
-    # N m/rad, N m s/rad: To Pos / Go Up = world.yaml impedance defaults (~700 N/m at the pad)
-    "move_stiffness": [300.0, 300.0, 150.0, 150.0, 60.0, 40.0, 20.0],
-    # damping 1.5 x world.yaml's: the wrist rings less after a rotation (To Pos 1.2 -> 0.9 s)
+    # N m/rad, N m s/rad: To Pos / Go Up = the robot's default stiffness (robot.yaml, ~700 N/m
+    # at the pad)
+    "move_stiffness": list(default_robot().impedance.stiffness),
+    # damping 1.5 x the robot's: the wrist rings less after a rotation (To Pos 1.2 -> 0.9 s)
     "move_damping": [30.0, 30.0, 15.0, 15.0, 6.0, 4.5, 2.25],
     # Go Down "soft": 0.4 x stiffness (~280 N/m), damping x sqrt(0.4) (same damping ratio)
     "probe_stiffness": [120.0, 120.0, 60.0, 60.0, 24.0, 16.0, 8.0],
@@ -80,8 +88,6 @@ DEFAULTS: dict[str, Any] = {
     "go_down_timeout": 10.0,       # s: longest descent 11 cm at 3 cm/s = 3.7 s
     "go_up_timeout": 4.0,          # s: <= 11 cm at 0.1 m/s + settle
     "state_latency_guard": 0.1,    # s: see module docstring
-    "x_limits": [-1.0, 1.0],       # normalised zone coordinate
-    "phi_limits": [-PHI_LIMIT, PHI_LIMIT],  # rad: +-0.3 pi
 }
 
 
@@ -96,6 +102,7 @@ class Outcome(IntEnum):
     INVALID = 5
     BUSY = 6
     ERROR = 7
+    CANCELED = 8
 
 
 class Phase(IntEnum):
@@ -140,8 +147,6 @@ class GlanceParams:
     go_down_timeout: float = DEFAULTS["go_down_timeout"]
     go_up_timeout: float = DEFAULTS["go_up_timeout"]
     state_latency_guard: float = DEFAULTS["state_latency_guard"]
-    x_limits: tuple[float, float] = tuple(DEFAULTS["x_limits"])  # type: ignore[assignment]
-    phi_limits: tuple[float, float] = tuple(DEFAULTS["phi_limits"])  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -163,10 +168,6 @@ class GlanceParams:
             raise ValueError(f"settle_time must be >= 0, got {self.settle_time}")
         if self.min_height >= self.approach_height:
             raise ValueError("min_height must be below approach_height")
-        for name in ("x_limits", "phi_limits"):
-            lo, hi = getattr(self, name)
-            if lo > hi:
-                raise ValueError(f"{name} must be [low, high], got {[lo, hi]}")
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any] | None = None) -> GlanceParams:
@@ -260,10 +261,10 @@ class GlanceRequestError(ValueError):
 
 
 class GlanceMachine:
-    """One glance at a time; ``zones``: name -> zone frame (haptic_sim.world.Zone)."""
+    """One glance at a time; ``zones``: name -> zone frame (haptic_common.zones.Zone)."""
 
     def __init__(self, params: GlanceParams | Mapping[str, Any] | None,
-                 zones: Mapping[str, ZoneLike]) -> None:
+                 zones: Mapping[str, Zone]) -> None:
         self.params = params if isinstance(params, GlanceParams) \
             else GlanceParams.from_dict(params)
         self.zones = dict(zones)
@@ -271,6 +272,7 @@ class GlanceMachine:
         self.glance_id = 0
         self.history: list[Transition] = []  # transitions of the current/last glance
         self.result: GlanceResult | None = None
+        self.contact_force = 0.0  # |F - F_free| of the last tick (N), 0 before the tare
 
     @property
     def busy(self) -> bool:
@@ -278,21 +280,8 @@ class GlanceMachine:
 
     # ------------------------------------------------------------------ requests
     def validate(self, zone: str, x: float, phi: float) -> str | None:
-        """Why (zone, x, phi) is not a valid glance, or None."""
-        p = self.params
-        if zone not in self.zones:
-            return f"unknown zone {zone!r}; known: {sorted(self.zones)}"
-        try:
-            xf, pf = float(x), float(phi)
-        except (TypeError, ValueError):
-            return f"x and phi must be numbers, got {x!r}, {phi!r}"
-        if not (math.isfinite(xf) and math.isfinite(pf)):
-            return f"x and phi must be finite, got x={xf}, phi={pf}"
-        if not p.x_limits[0] <= xf <= p.x_limits[1]:
-            return f"x={xf} outside [{p.x_limits[0]}, {p.x_limits[1]}]"
-        if not p.phi_limits[0] - 1e-12 <= pf <= p.phi_limits[1] + 1e-12:
-            return f"phi={pf} outside [{p.phi_limits[0]:.4f}, {p.phi_limits[1]:.4f}] rad"
-        return None
+        """Why (zone, x, phi) is not a valid glance (the pose space of haptic_common.zones)."""
+        return validate_glance(self.zones, zone, x, phi)
 
     def start(self, zone: str, x: float, phi: float, now: float) -> MotionRequest:
         """Accept a glance and return its first motion (To Pos); raises GlanceRequestError."""
@@ -321,6 +310,7 @@ class GlanceMachine:
         self._event_tactile = 0.0
         self._deviation: Any = None
         self._peak = 0.0
+        self.contact_force = 0.0
         self._f_free: np.ndarray | None = None
         self._down_ticks = 0
         self._settle_until: float | None = None
@@ -331,6 +321,21 @@ class GlanceMachine:
         return self._send(MotionRequest(self._above[:3, 3].copy(), self._quat.copy(),
                                         p.move_limits(), p.move_stiffness, p.move_damping,
                                         p.move_deviation_threshold, "to_pos"), now)
+
+    def cancel(self, now: float) -> Action:
+        """The client cancelled: stop the approach or descent and go back up (Go Up); the
+        glance then ends DONE with outcome CANCELED (a cancel during Go Up lets it finish)."""
+        action = Action()
+        if not self.busy:
+            return action
+        if self.phase != Phase.GO_UP:
+            self._outcome, self._message = Outcome.CANCELED, f"cancelled in {self.phase.name}"
+            self._enter(Phase.GO_UP, now, action.transitions)
+            action.motion = self._go_up(now)
+        else:
+            self._outcome = Outcome.CANCELED
+            self._message = f"cancelled in GO_UP (after {self._message})"
+        return action
 
     def abort(self, now: float, outcome: Outcome = Outcome.ERROR,
               message: str = "aborted") -> Action:
@@ -343,15 +348,19 @@ class GlanceMachine:
     # ------------------------------------------------------------------ the tick
     def on_tick(self, now: float, controller_state: int, tactile_max: float = 0.0,
                 force: Sequence[float] | np.ndarray | None = None,
-                deviation_event: Any = None) -> Action:
+                deviation_event: Any = None,
+                controller_target: Sequence[float] | None = None) -> Action:
         """Advance on the latest readings: controller state (ControllerState value), max taxel
         of the latest image, raw F/T force (3,) in N (tared here), the controller's
-        DeviationEvent of this cycle (or None)."""
+        DeviationEvent of this cycle (or None; ``kind`` "high_force" for its force stop) and
+        the target position the controller reports with that state (None: no check)."""
         action = Action()
         if not self.busy:
             return action
         p = self.params
-        cs = ControllerState(int(controller_state))
+        cs = self._acknowledged(ControllerState(int(controller_state)), controller_target)
+        if getattr(deviation_event, "kind", "") == "high_force" and self.phase != Phase.GO_DOWN:
+            deviation_event = None  # the late report of the stop that ended Go Down
         if cs == ControllerState.MOVING:
             self._seen_moving = True
         # A state from before the last request (ROS latency) must not count for it.
@@ -413,9 +422,7 @@ class GlanceMachine:
                 self._event_time, self._event_tick = float(now), tick
                 self._event_force, self._event_tactile = fmag, float(tactile_max)
                 self._enter(Phase.GO_UP, now, action.transitions)
-                action.motion = self._send(MotionRequest(
-                    self._above[:3, 3].copy(), self._quat.copy(), p.lift_limits(),
-                    p.move_stiffness, p.move_damping, p.move_deviation_threshold, "go_up"), now)
+                action.motion = self._go_up(now)
             return action
 
         # GO_UP
@@ -434,6 +441,17 @@ class GlanceMachine:
         return action
 
     # ------------------------------------------------------------------ helpers
+    def _acknowledged(self, state: ControllerState,
+                      target: Sequence[float] | None) -> ControllerState:
+        """REACHED / STOPPED only once the controller reports the target last sent (``target``
+        None: the caller reads the controller synchronously, nothing can lag)."""
+        if target is None or state not in (ControllerState.REACHED, ControllerState.STOPPED):
+            return state
+        sent = self._sent_pos
+        if max(abs(float(a) - float(b)) for a, b in zip(target, sent, strict=True)) > 1e-6:
+            return ControllerState.MOVING
+        return state
+
     def _contact_force(self, force: Sequence[float] | np.ndarray | None) -> float:
         """|F - F_free| once tared (Go Down / Go Up), tracking the peak; 0 before."""
         if force is None or self.phase not in (Phase.GO_DOWN, Phase.GO_UP) \
@@ -442,7 +460,14 @@ class GlanceMachine:
         f = float(np.linalg.norm(np.asarray(force, dtype=float) - self._f_free))
         if math.isfinite(f):
             self._peak = max(self._peak, f)
+            self.contact_force = f
         return f
+
+    def _go_up(self, now: float) -> MotionRequest:
+        p = self.params
+        return self._send(MotionRequest(
+            self._above[:3, 3].copy(), self._quat.copy(), p.lift_limits(), p.move_stiffness,
+            p.move_damping, p.move_deviation_threshold, "go_up"), now)
 
     def _descent(self, now: float) -> MotionRequest:
         """Next descent motion: fast to h_slow (if above it), then slow to min_height."""
@@ -465,6 +490,7 @@ class GlanceMachine:
                                         max_contact_force=p.max_force), now)
 
     def _send(self, req: MotionRequest, now: float) -> MotionRequest:
+        self._sent_pos = req.pos.copy()
         self._t_sent = float(now)
         self._seen_moving = False
         return req

@@ -1,17 +1,18 @@
-"""`glance_controller`: the haptic-glance service (paper Fig. 3) over the Cartesian controller.
+"""`glance_controller`: the haptic-glance action (paper Fig. 3) over the Cartesian controller.
 
-`execute_glance(zone, x, phi)` runs To Pos -> Go Down -> Go Up by sending CartesianTargets and
-watching tactile/image, ft_sensor/wrench, controller/state and contact_events; the decisions
-are plain Python in glance_machine.py.
+The `execute_glance` action (haptic_msgs/action/ExecuteGlance) runs To Pos -> Go Down -> Go Up
+by sending CartesianTargets and watching tactile/image, ft_sensor/wrench, controller/state,
+current_pose and contact_events; feedback (phase, tactile max, contact force) at 10 Hz wall;
+a cancel sends the arm back up and ends the goal CANCELED. The decisions, including which
+controller reports count (acknowledgement, late events), are plain Python in glance_machine.py.
 
-Threads: the sensor subscriptions live on a helper node (`<name>_io`) spun by its own
-single-threaded executor, and each tactile image is one tick of the machine, on its stamp (sim
-time). The service blocks until the machine finishes; it runs on a small multi-threaded
-executor (services and a 10 Hz watchdog only, never the high-rate topics) so that a second
-request gets BUSY meanwhile. (An `async` service awaiting a Future starves every subscription of
-rclpy 7.1's single-threaded executor: measured, 0 messages delivered while it waits.) The
-wall-clock watchdog ends a glance with ERROR if the sensors fall silent (a dead driver also
-freezes sim time).
+Threads: the sensor subscriptions live on a helper node (`<name>_io`, with the process's
+remaps: haptic_common.spinning.helper_node) spun by its own single-threaded executor, and
+each tactile image is one tick of the machine, on its stamp (sim time). The action's execute
+callback blocks until the machine finishes; it runs on a small multi-threaded executor (the
+action server and a 10 Hz watchdog only, never the high-rate topics) so that a second goal gets
+BUSY meanwhile. The wall-clock watchdog ends a glance with ERROR if the sensors fall silent (a
+dead driver also freezes sim time).
 """
 
 from __future__ import annotations
@@ -26,11 +27,12 @@ import numpy as np
 import rclpy
 from builtin_interfaces.msg import Duration
 from geometry_msgs.msg import PoseStamped, WrenchStamped
+from haptic_common.messages import msg_to_image, pose_to_msg, stamp, to_seconds
+from haptic_common.spinning import helper_node, spin_with_helper
+from haptic_common.zones import ZoneConfig
+from haptic_msgs.action import ExecuteGlance
 from haptic_msgs.msg import CartesianTarget, ContactEvent, ControllerState, GlanceState
-from haptic_msgs.srv import ExecuteGlance
-from haptic_sim.messages import msg_to_image, pose_to_msg, stamp, to_seconds
-from haptic_sim.spinning import spin_with_helper
-from haptic_sim.world import WorldConfig
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -68,10 +70,10 @@ class GlanceControllerNode(Node):
     def __init__(self) -> None:
         super().__init__("glance_controller")
         params = {k: self.declare_parameter(k, v).value for k, v in DEFAULTS.items()}
-        world_file = self.declare_parameter("world_file", "").value
+        zones_file = self.declare_parameter("zones_file", "").value
         self.world_frame = self.declare_parameter("world_frame", "world").value
         self.watchdog = float(self.declare_parameter("sensor_watchdog_timeout", 1.0).value)
-        zones = WorldConfig.load(world_file or None).zones
+        zones = ZoneConfig.load(zones_file or None).zones
         self.machine = GlanceMachine(GlanceParams.from_dict(params), zones)
         self._ctrl_state = ControllerState.IDLE
         self._ctrl_msg: ControllerState | None = None
@@ -88,28 +90,37 @@ class GlanceControllerNode(Node):
         self._finished = threading.Event()
         self._result = None
         self._request = ("", 0.0, 0.0)
-        self._sent: list[float] | None = None  # position of the last target sent (world)
+        self._tactile_max = 0.0
 
         self.pub_target = self.create_publisher(CartesianTarget, "target", 10)
         self.pub_state = self.create_publisher(GlanceState, "glance/state", 10)
         self.pub_event = self.create_publisher(ContactEvent, "contact_events", 10)
-        # Not subject to the command line's remaps (`__node:=` would rename it to our name).
-        self.io = Node(f"{self.get_name()}_io", context=self.context, use_global_arguments=False)
+        self.io = helper_node(self, "io")
         io = self.io
-        io.create_subscription(Image, "tactile/image", self._on_tactile, qos_profile_sensor_data)
-        io.create_subscription(WrenchStamped, "ft_sensor/wrench",
-                               lambda m: setattr(self, "_wrench", m), qos_profile_sensor_data)
-        io.create_subscription(ControllerState, "controller/state", self._on_ctrl_state, 10)
-        io.create_subscription(PoseStamped, "current_pose",
-                               lambda m: setattr(self, "_pose", m), qos_profile_sensor_data)
-        io.create_subscription(ContactEvent, "contact_events", self._on_event, 10)
+        subs = {
+            "tactile": io.create_subscription(Image, "tactile/image", self._on_tactile,
+                                              qos_profile_sensor_data),
+            "wrench": io.create_subscription(WrenchStamped, "ft_sensor/wrench",
+                                             lambda m: setattr(self, "_wrench", m),
+                                             qos_profile_sensor_data),
+            "state": io.create_subscription(ControllerState, "controller/state",
+                                            self._on_ctrl_state, 10),
+            "pose": io.create_subscription(PoseStamped, "current_pose",
+                                           lambda m: setattr(self, "_pose", m),
+                                           qos_profile_sensor_data),
+            "events": io.create_subscription(ContactEvent, "contact_events", self._on_event, 10),
+        }
+        self._topics = {k: sub.topic_name for k, sub in subs.items()}
         self.stop_client = io.create_client(Trigger, "controller/stop")
         group = ReentrantCallbackGroup()
-        self.create_service(ExecuteGlance, "execute_glance", self._on_execute,
-                            callback_group=group)
+        self._server = ActionServer(self, ExecuteGlance, "execute_glance", self._on_execute,
+                                    goal_callback=lambda _g: GoalResponse.ACCEPT,
+                                    cancel_callback=lambda _h: CancelResponse.ACCEPT,
+                                    callback_group=group)
         self.create_timer(0.1, self._on_watchdog, clock=Clock(clock_type=ClockType.STEADY_TIME),
                           callback_group=group)
-        self.get_logger().info(f"execute_glance ready for zones {sorted(zones)}")
+        self.get_logger().info(f"execute_glance ready for zones {sorted(zones)}; "
+                               f"inputs {self._topics}")
 
     # ------------------------------------------------------------------ inputs
     def _on_ctrl_state(self, msg: ControllerState) -> None:
@@ -140,12 +151,11 @@ class GlanceControllerNode(Node):
             img = msg_to_image(msg)
             w = self._wrench.wrench.force if self._wrench is not None else None
             force = np.array([w.x, w.y, w.z]) if w is not None else None
-            event = self._deviation
-            if (event is not None and event.kind == "high_force"
-                    and self.machine.phase != Phase.GO_DOWN):
-                event = None  # the controller's late report of the stop that ended Go Down
-            action = self.machine.on_tick(self._now, self._acknowledged_state(),
-                                          float(img.max()), force, event)
+            tp = self._ctrl_msg.target_pose.position if self._ctrl_msg is not None else None
+            self._tactile_max = float(img.max())
+            action = self.machine.on_tick(self._now, self._ctrl_state, self._tactile_max, force,
+                                          self._deviation,
+                                          None if tp is None else (tp.x, tp.y, tp.z))
             self._deviation = None
             if action.capture:
                 self._captured = (msg, self._wrench, self._pose)
@@ -153,23 +163,6 @@ class GlanceControllerNode(Node):
                 # a failed Go Down (force, deviation, ...): the pose and wrench of the stop
                 self._captured = (None, self._wrench, self._pose)
             self._act(action)
-
-    def _acknowledged_state(self) -> int:
-        """The controller's state, but REACHED/STOPPED only once it reports our last target.
-
-        controller/state arrives on its own topic, a few lockstep cycles behind; a REACHED or
-        STOPPED of the previous motion (a zero-length move reaches at once and may never show
-        MOVING) must not end the phase that just sent a new target.
-        """
-        state, msg = self._ctrl_state, self._ctrl_msg
-        if state in (ControllerState.REACHED, ControllerState.STOPPED) and self._sent is not None:
-            if msg is None:
-                return ControllerState.MOVING
-            tp = msg.target_pose.position
-            if max(abs(tp.x - self._sent[0]), abs(tp.y - self._sent[1]),
-                   abs(tp.z - self._sent[2])) > 1e-6:
-                return ControllerState.MOVING
-        return state
 
     def _on_watchdog(self) -> None:
         with self._lock:
@@ -193,7 +186,6 @@ class GlanceControllerNode(Node):
             max_contact_force=float(req.max_contact_force))
         t.pose.header.frame_id = self.world_frame
         t.pose.pose = pose_to_msg(req.pos, req.quat)
-        self._sent = [float(v) for v in req.pos]
         self.pub_target.publish(t)
 
     def _act(self, action) -> None:
@@ -218,74 +210,90 @@ class GlanceControllerNode(Node):
     def _stamp(t: float):
         return stamp(max(t, 0.0))
 
-    # ------------------------------------------------------------------ the service
-    def _on_execute(self, req: ExecuteGlance.Request,
-                    res: ExecuteGlance.Response) -> ExecuteGlance.Response:
-        """One request at a time: a second one, also while the first still waits for the
-        driver/controller to be ready, gets BUSY (INVALID if it is invalid anyway)."""
+    # ------------------------------------------------------------------ the action
+    def _on_execute(self, goal_handle) -> ExecuteGlance.Result:
+        """One goal at a time: a second one, also while the first still waits for the
+        driver/controller to be ready, ends BUSY (INVALID if it is invalid anyway)."""
+        req, res = goal_handle.request, ExecuteGlance.Result()
         with self._lock:
-            if self._in_service:
-                why = self.machine.validate(req.zone, req.x, req.phi)
-                r = ExecuteGlance.Response
-                res.outcome = r.INVALID if why else r.BUSY
-                res.message = why or "busy: a glance is already running"
-                return res
+            busy = self._in_service
             self._in_service = True
+        if busy:
+            why = self.machine.validate(req.zone, req.x, req.phi)
+            res.outcome = Outcome.INVALID if why else Outcome.BUSY
+            res.message = why or "busy: a glance is already running"
+            goal_handle.abort()
+            return res
         try:
-            return self._execute(req, res)
+            self._execute(goal_handle, req, res)
         finally:
             with self._lock:
                 self._in_service = False
+        if res.outcome == Outcome.CANCELED:
+            goal_handle.canceled()
+        elif res.outcome in (Outcome.INVALID, Outcome.BUSY, Outcome.ERROR):
+            goal_handle.abort()
+        else:
+            goal_handle.succeed()
+        return res
 
-    def _execute(self, req: ExecuteGlance.Request,
-                 res: ExecuteGlance.Response) -> ExecuteGlance.Response:
+    def _refuse(self, req, res, outcome: Outcome, message: str) -> None:
+        res.outcome, res.message = int(outcome), message
+        self.get_logger().warning(f"glance {req.zone} x={req.x:+.2f} phi={req.phi:+.3f} "
+                                  f"refused: {message}")
+
+    def _missing_input(self) -> str | None:
+        """What the glance would lack right now (the driver's or controller's data), or None."""
+        if self._last_rx is None or time.monotonic() - self._last_rx >= self.watchdog:
+            return (f"no data on '{self._topics['tactile']}': is the driver / simulator "
+                    "running, and are its topics remapped to this name?")
+        if self._wrench is None:
+            return f"no data on '{self._topics['wrench']}' (F/T sensor)"
+        if self.pub_target.get_subscription_count() == 0:
+            return (f"no Cartesian controller subscribes to '{self.pub_target.topic_name}': "
+                    "is it running?")
+        if self._pose is None:
+            return (f"no data on '{self._topics['pose']}': the Cartesian controller publishes it "
+                    "once it receives joint states: does it?")
+        return None
+
+    def _execute(self, goal_handle, req, res) -> None:
         wall0 = time.monotonic()
+        why = self.machine.validate(req.zone, req.x, req.phi)
+        if why is not None:
+            return self._refuse(req, res, Outcome.INVALID, why)
         # A driver or controller that just (re)started may still be in discovery: give it a
         # moment (a target published before the controller matched would be lost, and a
-        # lockstep sim would then wait forever for commands).
-        # The controller publishes current_pose only once it has joint states: a target sent
-        # before that is rejected, and a lockstep sim then never advances.
-        def ready() -> bool:
-            fresh = self._last_rx is not None and time.monotonic() - self._last_rx < self.watchdog
-            return (fresh and self.pub_target.get_subscription_count() > 0
-                    and self._pose is not None)
-
-        while not ready() and time.monotonic() - wall0 < 2 * self.watchdog:
+        # lockstep sim would then wait forever for commands; a target before the controller
+        # has joint states is rejected, and a lockstep sim then never advances).
+        while self._missing_input() is not None and time.monotonic() - wall0 < 2 * self.watchdog:
             time.sleep(0.02)
-        if self.pub_target.get_subscription_count() == 0 and self.machine.validate(
-                req.zone, req.x, req.phi) is None and not self.machine.busy:
-            res.outcome = ExecuteGlance.Response.ERROR
-            res.message = "no Cartesian controller subscribes to 'target': is it running?"
-            return res
-        if self._pose is None and self.machine.validate(
-                req.zone, req.x, req.phi) is None and not self.machine.busy:
-            res.outcome = ExecuteGlance.Response.ERROR
-            res.message = ("the Cartesian controller reports no pose: does it receive "
-                           "joint_states?")
-            return res
         with self._lock:
-            fresh = self._last_rx is not None and time.monotonic() - self._last_rx < self.watchdog
-            if not fresh and not self.machine.busy and self.machine.validate(
-                    req.zone, req.x, req.phi) is None:
-                res.outcome = ExecuteGlance.Response.ERROR
-                res.message = "no tactile data: is the driver / simulator running?"
-                return res
+            missing = self._missing_input()
+            if missing is not None:
+                return self._refuse(req, res, Outcome.ERROR, missing)
             try:
                 first = self.machine.start(req.zone, req.x, req.phi, self._now)
             except GlanceRequestError as exc:
-                res.outcome, res.message = int(exc.outcome), str(exc)
-                self.get_logger().warning(f"glance refused: {exc}")
-                return res
+                return self._refuse(req, res, exc.outcome, str(exc))
             self._request = (req.zone, float(req.x), float(req.phi))
             self._captured, self._deviation, self._result = None, None, None
             self._finished.clear()
             self._send(first)
         p = self.machine.params
         limit = p.to_pos_timeout + p.go_down_timeout + p.go_up_timeout + 10 * self.watchdog
-        if not self._finished.wait(timeout=limit):  # sim time may crawl; never hang forever
+        cancelled = False
+        while not self._finished.wait(timeout=0.1):
             with self._lock:
-                self._act(self.machine.abort(self._now, Outcome.TIMEOUT,
-                                             f"no result after {limit:g} s wall"))
+                if time.monotonic() - wall0 > limit:  # sim time may crawl; never hang forever
+                    self._act(self.machine.abort(self._now, Outcome.TIMEOUT,
+                                                 f"no result after {limit:g} s wall"))
+                    break
+                if goal_handle.is_cancel_requested and not cancelled:
+                    cancelled = True
+                    self._act(self.machine.cancel(self._now))
+                feedback = self._feedback()
+            goal_handle.publish_feedback(feedback)
         with self._lock:
             result = self._result
             self._fill(res, result, time.monotonic() - wall0)
@@ -293,9 +301,17 @@ class GlanceControllerNode(Node):
             f"glance {result.glance_id} {req.zone} x={req.x:+.2f} phi={req.phi:+.3f}: "
             f"{Outcome(result.outcome).name} peak {result.peak_force:.1f} N "
             f"({result.total_duration:.2f} s sim, {res.wall_time:.2f} s wall)")
-        return res
+        return None
 
-    def _fill(self, res: ExecuteGlance.Response, r, wall: float) -> None:
+    def _feedback(self) -> ExecuteGlance.Feedback:
+        m = self.machine
+        fb = ExecuteGlance.Feedback(phase=int(m.phase), phase_name=m.phase.name,
+                                    glance_id=m.glance_id, tactile_max=self._tactile_max,
+                                    contact_force=float(m.contact_force))
+        fb.stamp = self._stamp(self._now)
+        return fb
+
+    def _fill(self, res: ExecuteGlance.Result, r, wall: float) -> None:
         res.outcome, res.message, res.glance_id = int(r.outcome), r.message, r.glance_id
         res.peak_force = float(r.peak_force)
         res.to_pos_duration = _duration(r.to_pos_duration)

@@ -1,9 +1,9 @@
 """Per-cycle logic of the Cartesian-impedance controller node, without ROS.
 
-Each control cycle (default 8 ms, the sim's 125 Hz joint-state rate) the node calls
+Each control cycle (default 8 ms, the robot's joint-state cycle) the node calls
 ``update(q_measured, t_measured, now)``: the controller samples the Cartesian trajectory of the
-current motion, solves damped-least-squares IK warm-started from the last solution (one
-robot description, ``haptic_sim.kinematics``) and returns the joint-impedance command to send
+current motion, solves damped-least-squares IK warm-started from the last solution (one robot
+description, ``haptic_description.kinematics``) and returns the joint-impedance command to send
 (joint target + per-motion stiffness/damping). As in the paper, the robot's joint impedance is
 what makes contact safe; the controller monitors
 
@@ -20,8 +20,16 @@ STOPPED (by stop() or a deviation: keeps sending the hold), ERROR (stale or inva
 failure: no commands until a new target is accepted with a fresh state, or reset()).
 
 Stale state: ``now - t_measured > state_timeout`` -> ERROR, ``update`` returns None. ``now`` and
-``t_measured`` must come from the same clock; use the receive time on a steady clock (a dead
-simulator also stops sim time, which would hide the staleness).
+``t_measured`` must come from the same clock. A cycle runs on each new joint state, so the node
+also calls ``check_state_age(now)`` from a wall-clock timer with ``now`` = the last stamp +
+the wall time since it arrived: a silent driver (which also freezes sim time) then trips it.
+
+Force stop: a target with ``max_contact_force`` > 0 (a probing motion) stops, like a deviation,
+in the cycle where |F - F_tare| exceeds it (``update(..., force=...)`` gets the latest F/T
+force). F_tare is the force at the first probing target after a non-probing one: a probing
+sequence (fast then slow descent) keeps one tare, so a target that follows a force stop stops
+again at once instead of re-taring with the contact force included. Here, not in a node: the
+stop must run in every loop that runs this controller (node, plain loop, benchmarks).
 
 Every new target starts from the measured position (not the previous desired one), so
 retargeting in contact (e.g. Go Up after a tactile event) never presses harder than the actual
@@ -30,8 +38,8 @@ penetration; its orientation starts from the commanded one unless they differ by
 Poses are in the Kinematics model's world frame (the robot description's; the base sits at
 z = 0.75): the node converts from the robot base frame of PoseStamped.
 
-``DEFAULTS`` below is the suggested parameter set (copy to YAML); stiffness/damping limits come
-from world.yaml's ``impedance`` section (``ControllerParams.from_world``).
+``DEFAULTS`` below is the parameter set; the node's YAML restates it (a test keeps them equal).
+The joint gains and their limits are the robot's (haptic_description config/robot.yaml).
 """
 
 from __future__ import annotations
@@ -43,23 +51,17 @@ from enum import IntEnum
 from typing import Any
 
 import numpy as np
-from haptic_sim.impedance import finite_vector
-from haptic_sim.kinematics import Kinematics, orientation_error
+from haptic_common.validation import finite_vector
+from haptic_description.kinematics import Kinematics, orientation_error
+from haptic_description.robot import default_robot
 
 from .trajectory import DEFAULTS as LIMIT_DEFAULTS
 from .trajectory import CartesianTrajectory, MotionLimits, as_position, as_unit_quat
 
 DEFAULTS: dict[str, Any] = {
-    # s: the sim publishes joint states at 125 Hz (every 8 ms of sim time; FRI allows 1-100 ms,
-    # and each cycle costs ~2 ms of CPU across the graph's Python nodes)
-    "control_period": 0.008,
-    # N m/rad per joint: world.yaml impedance.stiffness (~700 N/m Cartesian at the pad)
-    "stiffness": [300.0, 300.0, 150.0, 150.0, 60.0, 40.0, 20.0],
-    # N m s/rad per joint: world.yaml impedance.damping
-    "damping": [20.0, 20.0, 10.0, 10.0, 4.0, 3.0, 1.5],
-    # N m/rad, N m s/rad: world.yaml impedance.max_*; gains above are rejected (1 kHz law stability)
-    "max_stiffness": [5000.0, 5000.0, 5000.0, 5000.0, 2000.0, 2000.0, 2000.0],
-    "max_damping": [100.0, 100.0, 50.0, 50.0, 10.0, 10.0, 5.0],
+    # N m/rad, N m s/rad per joint, and their maxima (gains above are rejected: 1 kHz law
+    # stability): the robot's, config/robot.yaml of haptic_description (~700 N/m at the pad)
+    **default_robot().impedance.as_dict(),
     # motion limits of a target that names none (trajectory.DEFAULTS)
     **LIMIT_DEFAULTS,
     # m: tool position deviation that stops a motion (glance_probe's max_deviation); free-space
@@ -77,8 +79,9 @@ DEFAULTS: dict[str, Any] = {
     "restart_orientation_tolerance": 0.05,
     # m/s: and the tool slower than this (the arm rings a few mm at ~2 Hz after a fast stop)
     "reach_velocity_tolerance": 0.01,
-    # s: joint state older than this -> ERROR, no commands (12 periods at 125 Hz)
-    "state_timeout": 0.1,
+    # s: joint state older than this -> ERROR, no commands (62 cycles of 8 ms: a loaded 2-core
+    # machine delays single Python cycles by up to ~0.1 s; the driver holds its last command)
+    "state_timeout": 0.5,
     # send q_des + (D/K) qdot_des: cancels the lag D qdot / K of a moving joint-impedance
     # spring (~17 mm at 0.25 m/s without it); deviation is still measured against q_des
     "velocity_feedforward": True,
@@ -113,7 +116,6 @@ def _positive(name: str, value: float, allow_zero: bool = False) -> float:
 class ControllerParams:
     """All controller parameters (see DEFAULTS for units and reasons)."""
 
-    control_period: float = DEFAULTS["control_period"]
     stiffness: tuple[float, ...] = tuple(DEFAULTS["stiffness"])
     damping: tuple[float, ...] = tuple(DEFAULTS["damping"])
     max_stiffness: tuple[float, ...] = tuple(DEFAULTS["max_stiffness"])
@@ -143,7 +145,7 @@ class ControllerParams:
                               ("damping", self.damping, self.max_damping)):
             if any(a > b for a, b in zip(k, kmax, strict=True)):
                 raise ValueError(f"default {name} {list(k)} exceeds its maximum {list(kmax)}")
-        for name in ("control_period", "deviation_threshold", "reach_tolerance",
+        for name in ("deviation_threshold", "reach_tolerance",
                      "reach_orientation_tolerance", "reach_velocity_tolerance",
                      "restart_orientation_tolerance", "state_timeout",
                      "ik_damping", "ik_tol_pos", "ik_tol_rot"):
@@ -172,23 +174,27 @@ class ControllerParams:
         return cls(limits=limits, **d)
 
     @classmethod
-    def from_world(cls, impedance: Mapping[str, Any],
+    def from_robot(cls, impedance: Mapping[str, Any],
                    overrides: Mapping[str, Any] | None = None) -> ControllerParams:
-        """Gains and gain limits from world.yaml's ``impedance`` section, then ``overrides``."""
+        """Gains and gain limits of a robot (RobotConfig.impedance.as_dict()), then
+        ``overrides``."""
         base = {k: impedance[k] for k in ("stiffness", "damping", "max_stiffness", "max_damping")}
         return cls.from_dict({**base, **(overrides or {})})
 
 
 @dataclass(frozen=True)
 class DeviationEvent:
-    """A motion stopped because the robot deviated from its command (contact of the arm)."""
+    """A motion stopped: the robot deviated from its command (contact of the arm), kind
+    "deviation", or the F/T contact force passed the target's limit, kind "high_force"."""
 
     time: float  # controller time of detection (s)
-    value: float  # tool position deviation (m)
-    threshold: float  # position threshold in force (m)
+    value: float  # tool position deviation (m) | contact force |F - F_tare| (N)
+    threshold: float  # the threshold in force (m | N)
     max_joint_deviation: float  # rad
     actual_pos: np.ndarray  # tool pose from FK of the measured joints (world frame)
     actual_quat: np.ndarray
+    kind: str = "deviation"  # deviation | high_force
+    force: np.ndarray | None = None  # F/T force at the stop (N, sensor frame)
 
 
 @dataclass(frozen=True)
@@ -260,6 +266,10 @@ class CartesianImpedanceController:
         self._pos_dev = 0.0
         self._rot_dev = 0.0
         self._joint_dev = 0.0
+        self._force: np.ndarray | None = None  # latest F/T force (N, sensor frame)
+        self._force_limit = 0.0  # N, of the running motion (0 = off)
+        self._force_tare: np.ndarray | None = None
+        self._probing = False  # the last accepted target had a force limit
 
     @property
     def trajectory(self) -> CartesianTrajectory | None:
@@ -282,12 +292,14 @@ class CartesianImpedanceController:
                    limits: MotionLimits | None = None,
                    stiffness: Sequence[float] | None = None,
                    damping: Sequence[float] | None = None,
-                   deviation_threshold: float | None = None, *, now: float) -> float:
+                   deviation_threshold: float | None = None, *, now: float,
+                   max_contact_force: float = 0.0) -> float:
         """Start a motion from the measured pose to (pos, quat wxyz); returns its duration (s).
 
         Raises ValueError, changing nothing, for a non-finite or non-unit target, bad gains or
-        threshold, no/stale joint state, or a goal the IK cannot reach. Accepted in any state
-        (a new target replaces the current motion; it also leaves STOPPED and ERROR).
+        threshold, no/stale joint state, a force limit without any F/T reading, or a goal the IK
+        cannot reach. Accepted in any state (a new target replaces the current motion; it also
+        leaves STOPPED and ERROR).
         """
         p = self.params
         n = self.kin.n
@@ -305,6 +317,11 @@ class CartesianImpedanceController:
                 raise ValueError(f"{name} must be in [0, {list(vmax)}], got {v.tolist()}")
         thr = p.deviation_threshold if deviation_threshold in (None, 0.0) \
             else _positive("deviation_threshold", deviation_threshold)  # type: ignore[arg-type]
+        limit = float(max_contact_force or 0.0)
+        if not (math.isfinite(limit) and limit >= 0.0):
+            raise ValueError(f"max_contact_force must be >= 0 and finite, got {max_contact_force}")
+        if limit > 0.0 and self._force is None:
+            raise ValueError("a force-limited motion needs F/T readings; none received yet")
         if self._q_meas is None:
             raise ValueError("no joint state received yet")
         if now - self._t_meas > p.state_timeout:
@@ -325,6 +342,9 @@ class CartesianImpedanceController:
         # (e.g. a soft press below the surface) must not count against the new one.
         self._set_cmd(self._q_meas)
         self._k, self._d, self._thr = k, d, thr
+        if limit > 0.0 and not self._probing:
+            self._force_tare = self._force.copy()  # type: ignore[union-attr]
+        self._force_limit, self._probing = limit, limit > 0.0
         self.state, self.message = State.MOVING, ""
         return traj.duration
 
@@ -336,10 +356,14 @@ class CartesianImpedanceController:
         self._hold(reason)
 
     # ------------------------------------------------------------------ cycle
-    def update(self, q_measured: Sequence[float], t_measured: float,
-               now: float) -> Command | None:
-        """One control cycle: the command to send, or None (IDLE / ERROR: send nothing)."""
+    def update(self, q_measured: Sequence[float], t_measured: float, now: float,
+               force: Sequence[float] | np.ndarray | None = None) -> Command | None:
+        """One control cycle: the command to send, or None (IDLE / ERROR: send nothing).
+
+        ``force``: the latest F/T force (3,) in N, if any arrived since the last cycle."""
         p = self.params
+        if force is not None and not self.observe_force(force):
+            return None
         try:
             q = finite_vector("measured joint state", q_measured, self.kin.n)
         except ValueError as exc:
@@ -366,6 +390,16 @@ class CartesianImpedanceController:
             self._joint_dev = float(np.abs(self._q_cmd - q).max())
         if self.state in (State.IDLE, State.ERROR):
             return None
+        if self.state == State.MOVING and self._force_limit > 0.0 and self._force is not None \
+                and self._force_tare is not None:
+            contact = float(np.linalg.norm(self._force - self._force_tare))
+            if contact > self._force_limit:
+                event = DeviationEvent(float(now), contact, self._force_limit, self._joint_dev,
+                                       self._actual[0].copy(), self._actual[1].copy(),
+                                       "high_force", self._force.copy())
+                self.last_event = event
+                self._hold(f"contact force {contact:.1f} N > {self._force_limit:g} N")
+                return self._command(event)
         if self.state == State.MOVING:
             jthr = p.joint_deviation_threshold
             if self._pos_dev > self._thr or (jthr > 0.0 and self._joint_dev > jthr):
@@ -412,7 +446,28 @@ class CartesianImpedanceController:
     def _hold(self, reason: str) -> None:
         assert self._q_meas is not None
         self._set_cmd(self._q_meas)
+        self._force_limit = 0.0
         self.state, self.message = State.STOPPED, reason
+
+    def observe_force(self, force: Sequence[float] | np.ndarray) -> bool:
+        """Take a new F/T force reading (3,) in N (sensor frame); a non-finite one -> ERROR."""
+        f = np.asarray(force, dtype=float)
+        if f.shape != (3,) or not np.all(np.isfinite(f)):
+            self._error(f"F/T force must be 3 finite values, got {f.tolist()}")
+            return False
+        self._force = f.copy()
+        return True
+
+    def check_state_age(self, now: float) -> bool:
+        """Between cycles (a wall-clock timer): ERROR if the last joint state is older than
+        ``state_timeout`` at ``now`` (same clock as the stamps); True if it is fresh."""
+        age = now - self._t_meas
+        if age <= self.params.state_timeout:
+            return True
+        if self.state in (State.MOVING, State.REACHED, State.STOPPED):
+            self._error(f"joint state stale: {age:.3f} s old (timeout "
+                        f"{self.params.state_timeout} s): driver lost?")
+        return False
 
     def fault(self, reason: str) -> None:
         """Enter ERROR from outside (e.g. the node's wall-clock watchdog: a dead driver also

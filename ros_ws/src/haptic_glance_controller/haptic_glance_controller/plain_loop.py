@@ -6,24 +6,35 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
-
-from .impedance_control import DEFAULTS as _CONTROL
+from haptic_description.robot import default_robot
 
 if TYPE_CHECKING:
-    from haptic_sim.simulator import HapticSimulator
-
     from .glance_machine import GlanceMachine, GlanceResult
     from .impedance_control import CartesianImpedanceController
 
-PERIOD = float(_CONTROL["control_period"])  # s: the sim node's joint-state period (sim.yaml)
+PERIOD = float(default_robot().robot["cycle_time"])  # s: one joint-state cycle (robot.yaml)
+
+
+class Simulator(Protocol):
+    """What the loop needs of a simulator (haptic_sim.simulator.HapticSimulator has it)."""
+
+    time: float
+    timestep: float
+
+    def wrench(self) -> tuple[np.ndarray, np.ndarray]: ...
+    def tactile_image(self) -> np.ndarray: ...
+    def sensor_pose(self) -> tuple[np.ndarray, np.ndarray]: ...
+    def joint_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
+    def set_command(self, q: Any, stiffness: Any = None, damping: Any = None) -> None: ...
+    def step(self, n: int = 1) -> None: ...
 
 
 @dataclass
 class LoopResult:
-    result: GlanceResult
+    result: GlanceResult | None  # None when run with until_event
     image: np.ndarray | None  # tactile image of the captured (event) tick
     wrench_force: np.ndarray | None
     sensor_pos: np.ndarray | None
@@ -33,13 +44,18 @@ class LoopResult:
     commands: list[np.ndarray] = field(default_factory=list)  # joint targets sent, per tick
 
 
-def run_glance(sim: HapticSimulator, ctrl: CartesianImpedanceController,
+def run_glance(sim: Simulator, ctrl: CartesianImpedanceController,
                machine: GlanceMachine, zone: str, x: float, phi: float,
-               max_time: float = 20.0, clock: Any = None) -> LoopResult:
+               max_time: float = 20.0, clock: Any = None,
+               until_event: bool = False) -> LoopResult:
     """One glance as the nodes would run it, one tick per PERIOD (8 ms) of sim time.
 
+    ``until_event`` returns at the end of Go Down, the pad still where the event stopped it
+    (no Go Up: for renders and contact tests); ``result`` is then None.
+
     Order per tick: read sensors -> machine.on_tick (controller state of the last update) ->
-    controller.set_target if asked -> controller.update -> sim.set_command -> sim.step(4).
+    controller.set_target if asked -> controller.update (with the F/T force: the controller's
+    own force stop) -> sim.set_command -> sim.step(period).
     ``clock(sim_time) -> now`` replaces the time source given to the machine (fake time).
     """
     from .impedance_control import State
@@ -47,7 +63,7 @@ def run_glance(sim: HapticSimulator, ctrl: CartesianImpedanceController,
     per = round(PERIOD / sim.timestep)
     clock = clock or (lambda t: t)
     w0, t0 = time.perf_counter(), sim.time
-    ctrl.update(sim.joint_state()[0], sim.time, sim.time)
+    ctrl.update(sim.joint_state()[0], sim.time, sim.time, sim.wrench()[0])
     req = machine.start(zone, x, phi, clock(sim.time))
     ctrl.set_target(req.pos, req.quat, req.limits, req.stiffness, req.damping,
                     req.deviation_threshold, now=sim.time)
@@ -59,7 +75,9 @@ def run_glance(sim: HapticSimulator, ctrl: CartesianImpedanceController,
     while sim.time - t0 < max_time:
         f = sim.wrench()[0]
         img = sim.tactile_image()
-        action = machine.on_tick(clock(sim.time), ctrl.state, float(img.max()), f, event)
+        st = ctrl.status()
+        action = machine.on_tick(clock(sim.time), st.state, float(img.max()), f, event,
+                                 st.target_pos)
         if f_free is None and machine.phase.name == "GO_DOWN":
             f_free = f.copy()
         if f_free is not None:
@@ -70,11 +88,15 @@ def run_glance(sim: HapticSimulator, ctrl: CartesianImpedanceController,
             ctrl.stop("glance aborted")
         if action.result is not None:
             break
+        if until_event and machine.phase.name == "GO_UP":
+            return LoopResult(None, image, force, pos, peak, sim.time - t0,
+                              time.perf_counter() - w0, commands)
         if action.motion is not None:
             m = action.motion
             ctrl.set_target(m.pos, m.quat, m.limits, m.stiffness, m.damping,
-                            m.deviation_threshold, now=sim.time)
-        cmd = ctrl.update(sim.joint_state()[0], sim.time, sim.time)
+                            m.deviation_threshold, now=sim.time,
+                            max_contact_force=m.max_contact_force)
+        cmd = ctrl.update(sim.joint_state()[0], sim.time, sim.time, f)
         event = None
         if cmd is not None:
             sim.set_command(cmd.q, cmd.stiffness, cmd.damping)

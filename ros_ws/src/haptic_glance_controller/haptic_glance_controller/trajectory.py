@@ -24,7 +24,7 @@ from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
-from haptic_sim.impedance import finite_vector
+from haptic_common.validation import finite_vector
 
 DEFAULTS: dict[str, float] = {
     # m/s: a To Pos move of ~25 cm takes ~1.3 s; impedance tracking lag stays < 2 cm

@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+from haptic_common.validation import finite_vector
 
 
 def impedance_torque(q_cmd: np.ndarray, q: np.ndarray, qdot: np.ndarray, stiffness: np.ndarray,
@@ -21,16 +22,6 @@ def impedance_torque(q_cmd: np.ndarray, q: np.ndarray, qdot: np.ndarray, stiffne
     target = np.clip(q_cmd, q_min, q_max)
     tau = stiffness * (target - q) - damping * qdot + bias
     return np.clip(tau, -tau_max, tau_max)
-
-
-def finite_vector(name: str, value: Sequence[float] | np.ndarray, n: int) -> np.ndarray:
-    """A checked float copy of `value`: shape (n,), all finite; ValueError naming `name`."""
-    arr = np.array(value, dtype=float)
-    if arr.shape != (n,):
-        raise ValueError(f"{name} must have shape ({n},), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite, got {arr.tolist()}")
-    return arr
 
 
 class JointImpedance:

@@ -4,8 +4,9 @@
 
 Writes DIR/scene.png (the arm pressing the pad on an object, like the paper's Fig. 2) and
 DIR/tactile_atlas.png (rows: objects, columns: glances; each image is the Myrmex reading at the
-tactile event of a glance run with haptic_sim.glance_probe). Offscreen rendering uses EGL
-unless MUJOCO_GL is already set.
+event of a glance run by the stack's own glance state machine and Cartesian controller in a
+plain loop, haptic_glance_controller.plain_loop). Offscreen rendering uses EGL unless
+MUJOCO_GL is already set.
 """
 
 from __future__ import annotations
@@ -19,7 +20,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    from .glance_probe import GlanceResult
+    from haptic_glance_controller.plain_loop import LoopResult
+
     from .simulator import HapticSimulator
 
 # mujoco picks its GL backend when first imported: choose EGL (headless) before that happens;
@@ -56,19 +58,34 @@ def render_scene(sim: HapticSimulator, path: Path, width: int, height: int) -> N
         Image.fromarray(renderer.render()).save(path)
 
 
-def render_atlas(sim: HapticSimulator, zone: str, path: Path) -> dict[str, list[GlanceResult]]:
+def glance(sim: HapticSimulator, zone: str, x: float, phi: float,
+           until_event: bool = False) -> LoopResult:
+    """One glance with the stack's own controllers (default parameters) on `sim`."""
+    from haptic_description.kinematics import Kinematics
+    from haptic_glance_controller.glance_machine import GlanceMachine
+    from haptic_glance_controller.impedance_control import CartesianImpedanceController
+    from haptic_glance_controller.plain_loop import run_glance
+
+    ctrl = CartesianImpedanceController(Kinematics(sim.model))
+    machine = GlanceMachine(None, sim.config.zones)
+    return run_glance(sim, ctrl, machine, zone, x, phi, until_event=until_event)
+
+
+def describe(r: LoopResult) -> str:
+    if r.result is None:
+        return "event"
+    return f"{r.result.outcome.name} {r.result.event_force:.1f} N"
+
+
+def render_atlas(sim: HapticSimulator, zone: str, path: Path) -> dict[str, list[LoopResult]]:
     """Run the atlas glances on every object and save the image grid; returns the results."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .glance_probe import glance
-    from .kinematics import Kinematics
-
-    kin = Kinematics(sim.model)
     names = list(sim.config.objects)
-    results: dict[str, list[GlanceResult]] = {}
+    results: dict[str, list[LoopResult]] = {}
     fig, axes = plt.subplots(len(names), len(ATLAS_GLANCES),
                              figsize=(2.6 * len(ATLAS_GLANCES), 2.6 * len(names)), squeeze=False)
     for r, name in enumerate(names):
@@ -76,18 +93,19 @@ def render_atlas(sim: HapticSimulator, zone: str, path: Path) -> dict[str, list[
         sim.place_object(name, zone)
         results[name] = []
         for c, (label, x, phi_pi) in enumerate(ATLAS_GLANCES):
-            res = glance(sim, kin, zone, x, phi_pi * np.pi)
+            res = glance(sim, zone, x, phi_pi * np.pi)
             results[name].append(res)
             ax = axes[r][c]
-            ax.imshow(res.image, vmin=0.0, vmax=ATLAS_VMAX, cmap="inferno",
+            image = res.image if res.image is not None else np.zeros((16, 16))
+            ax.imshow(image, vmin=0.0, vmax=ATLAS_VMAX, cmap="inferno",
                       interpolation="nearest")
             ax.set_xticks([])
             ax.set_yticks([])
-            ax.set_title(f"{label}\nx={x:+.2f} {res.event} {res.contact_force:.1f} N", fontsize=7)
+            ax.set_title(f"{label}\nx={x:+.2f} {describe(res)}", fontsize=7)
             if c == 0:
                 ax.set_ylabel(name, fontsize=9)
     fig.suptitle("Myrmex 16x16 pressure at the glance event (colour 0..0.5; columns: zone x ->,"
-                 " rows: zone y down; 'force' = F/T stop, a failed glance)", fontsize=9)
+                 " rows: zone y down; HIGH_FORCE/DEVIATION: a failed glance, no image)", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -104,8 +122,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--no-atlas", action="store_true", help="only render scene.png")
     args = parser.parse_args(argv)
 
-    from .glance_probe import glance
-    from .kinematics import Kinematics
     from .simulator import HapticSimulator
 
     sim = HapticSimulator(args.config)
@@ -123,10 +139,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     spare = [n for n in sim.config.objects if n != args.object]
     for other, name in zip(others, spare, strict=False):  # other zones get other objects
         sim.place_object(name, other)
-    res = glance(sim, Kinematics(sim.model), zone, 0.3, 0.15 * np.pi, lift=False)
+    glance(sim, zone, 0.3, 0.15 * np.pi, until_event=True)
     scene = args.out / "scene.png"
     render_scene(sim, scene, int(rcfg["width"]), int(rcfg["height"]))
-    print(f"wrote {scene} (glance event {res.event}, {res.contact_force:.2f} N)")
+    print(f"wrote {scene} (at the glance event, {np.linalg.norm(sim.wrench()[0]):.2f} N at the "
+          "F/T sensor)")
 
     if not args.no_atlas:
         atlas = args.out / "tactile_atlas.png"
@@ -135,7 +152,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         results = render_atlas(sim, zone, atlas)
         print(f"wrote {atlas}")
         for name, rs in results.items():
-            summary = ", ".join(f"{r.event}@{r.contact_force:.1f}N" for r in rs)
+            summary = ", ".join(describe(r) for r in rs)
             print(f"  {name}: {summary}")
     return 0
 

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseStamped, WrenchStamped
+from haptic_common.messages import image_to_msg, pose_to_msg, stamp
 from haptic_msgs.msg import JointImpedanceCommand
 from haptic_msgs.srv import GetSimInfo, PlaceObject, ResetSim
 from rclpy._rclpy_pybind11 import RCLError
@@ -33,11 +34,17 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Image, JointState
 
-from .messages import image_to_msg, pose_to_msg, stamp
 from .pacing import Pacer
 from .simulator import HapticSimulator
 
 SERVICE_TIMEOUT_S = 5.0
+# Parameters and their defaults; config/sim.yaml restates them with units and reasons (a test
+# keeps the two equal).
+DEFAULTS: dict[str, object] = {
+    "world_file": "", "seed": 0, "real_time_factor": 0.0, "lockstep": False,
+    "state_rate": 125.0, "tactile_rate": 125.0, "lockstep_republish_period": 0.1,
+    "world_frame": "world", "ft_frame": "ft_sensor", "tactile_frame": "myrmex_sensor",
+}
 
 
 class SimNode(Node):
@@ -45,12 +52,8 @@ class SimNode(Node):
 
     def __init__(self) -> None:
         super().__init__("haptic_sim")
-        p = {name: self.declare_parameter(name, default).value for name, default in (
-            ("world_file", ""), ("seed", 0), ("real_time_factor", 0.0), ("lockstep", False),
-            ("state_rate", 125.0), ("tactile_rate", 125.0), ("lockstep_republish_period", 0.2),
-            ("world_frame", "world"), ("ft_frame", "ft_sensor"),
-            ("tactile_frame", "myrmex_sensor"),
-        )}
+        p = {name: self.declare_parameter(name, default).value
+             for name, default in DEFAULTS.items()}
         self.sim = HapticSimulator(p["world_file"] or None, seed=int(p["seed"]))
         dt = self.sim.timestep
         self.steps_per_cycle = _ratio(1.0 / float(p["state_rate"]), dt, "state_rate period")

@@ -1,10 +1,11 @@
 """Build the haptic-glance MuJoCo world from the robot MJCF and ``world.yaml``.
 
-The MJCF holds the robot (arm, F/T sensor, Myrmex pad); this module adds what depends on the
-experiment: physics options, floor, table, exploration zones (sites marking their frames), the
-four objects (static mocap bodies, parked below the floor until placed) and the Myrmex tactile
-sensor (MuJoCo's built-in ``tactile`` sensor on a supersampled ``plate`` mesh). Keeping the
-world in YAML lets experiments change zones and objects without touching code.
+The MJCF (haptic_description) holds the robot (arm, F/T sensor, Myrmex pad) and robot.yaml its
+joints and gains; haptic_common's zones.yaml the exploration zones. This module adds what only
+the simulation needs: physics options, floor, table, the zones' sites, the four objects (static
+mocap bodies, parked below the floor until placed) and the Myrmex tactile sensor (MuJoCo's
+built-in ``tactile`` sensor on a supersampled ``plate`` mesh). Keeping the world in YAML lets
+experiments change zones and objects without touching code.
 """
 
 from __future__ import annotations
@@ -16,6 +17,8 @@ from typing import Any
 import mujoco
 import numpy as np
 import yaml
+from haptic_common.zones import Zone, ZoneConfig
+from haptic_description.robot import RobotConfig
 
 from . import paths
 
@@ -24,28 +27,6 @@ TACTILE_GEOM = "myrmex_taxels"
 TACTILE_MESH = "myrmex_plate"
 WORLD_CONTYPE = 2  # world/object geoms touch robot geoms (contype 1), never each other
 WORLD_CONAFFINITY = 1
-
-
-@dataclass(frozen=True)
-class Zone:
-    """An exploration zone: a frame on the table top; glance x in [-1, 1] spans +-half_width."""
-
-    name: str
-    origin: np.ndarray  # (3,) world position of the frame origin (on the table surface)
-    yaw: float  # rotation of the zone frame about world z
-    half_width: float
-
-    def rotation(self) -> np.ndarray:
-        """Zone axes in world coordinates (columns), a rotation about z by ``yaw``."""
-        c, s = np.cos(self.yaw), np.sin(self.yaw)
-        return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-    def transform(self) -> np.ndarray:
-        """4x4 homogeneous transform world <- zone."""
-        t = np.eye(4)
-        t[:3, :3] = self.rotation()
-        t[:3, 3] = self.origin
-        return t
 
 
 @dataclass(frozen=True)
@@ -63,24 +44,25 @@ class ObjectSpec:
 
 @dataclass(frozen=True)
 class WorldConfig:
-    """Parsed ``world.yaml``; ``raw`` keeps every section for modules that need more."""
+    """Parsed ``world.yaml`` + the robot and zones it names; ``raw`` keeps every world section."""
 
     path: Path
     raw: dict[str, Any]
     zones: dict[str, Zone]
     objects: dict[str, ObjectSpec]
+    robot_config: RobotConfig
+    zone_config: ZoneConfig
 
     @classmethod
     def load(cls, path: str | Path | None = None) -> WorldConfig:
-        """Read and check a world file (default: the package's ``config/world.yaml``)."""
+        """Read and check a world file (default: the package's ``config/world.yaml``); its
+        ``robot_file`` / ``zones_file`` (empty: the installed ones) name the robot and zones."""
         path = Path(path) if path is not None else paths.config_path()
         with open(path, encoding="utf-8") as f:
             raw = yaml.safe_load(f)
-        top = float(raw["table"]["top_height"])
-        zones = {}
-        for name, z in raw["zones"].items():
-            x, y = (float(v) for v in z["origin"])
-            zones[name] = Zone(name, np.array([x, y, top]), float(z["yaw"]), float(z["half_width"]))
+        robot = RobotConfig.load(raw.get("robot_file") or None)
+        zone_cfg = ZoneConfig.load(raw.get("zones_file") or None)
+        zones = dict(zone_cfg.zones)
         objects = {}
         for name, o in raw["objects"].items():
             extra = {k: v for k, v in o.items()
@@ -90,34 +72,32 @@ class WorldConfig:
                                        tuple(float(c) for c in o["rgba"]), extra)
         if not zones or not objects:
             raise ValueError(f"{path}: needs at least one zone and one object")
-        return cls(path, raw, zones, objects)
+        return cls(path, raw, zones, objects, robot, zone_cfg)
 
     @property
     def robot(self) -> dict[str, Any]:
-        return self.raw["robot"]
+        return self.robot_config.robot
 
     @property
     def tactile(self) -> dict[str, Any]:
         return self.raw["tactile"]
 
     @property
-    def impedance(self) -> dict[str, Any]:
-        return self.raw["impedance"]
+    def impedance(self) -> dict[str, list[float]]:
+        return self.robot_config.impedance.as_dict()
 
     @property
-    def glance(self) -> dict[str, Any]:
-        return self.raw["glance"]
+    def table_top(self) -> float:
+        return self.zone_config.table_top_height
 
     def joint_names(self) -> list[str]:
-        r = self.robot
-        return [f"{r['joint_prefix']}{i + 1}" for i in range(int(r["n_joints"]))]
+        return list(self.robot_config.joints)
 
     def actuator_names(self) -> list[str]:
-        r = self.robot
-        return [f"{r['actuator_prefix']}{i + 1}" for i in range(int(r["n_joints"]))]
+        return [str(a) for a in self.robot["actuators"]]
 
     def description_file(self) -> Path:
-        return paths.description_path(self.robot["description"])
+        return self.robot_config.description_file()
 
     def park_pose(self, name: str) -> np.ndarray:
         """Where an unplaced object waits: below the floor, spread out along x."""
@@ -216,7 +196,7 @@ def _add_scene(spec: mujoco.MjSpec, cfg: WorldConfig) -> None:
     t = raw["table"]
     cx, cy = (float(v) for v in t["center"])
     sx, sy = (float(v) / 2 for v in t["size"])
-    top, th, leg = float(t["top_height"]), float(t["thickness"]), float(t["leg_size"]) / 2
+    top, th, leg = cfg.table_top, float(t["thickness"]), float(t["leg_size"]) / 2
     table = wb.add_body(name="table", pos=[cx, cy, 0.0])
     _world_geom(table, "table_top", type=mujoco.mjtGeom.mjGEOM_BOX, size=[sx, sy, th / 2],
                 pos=[0, 0, top - th / 2], rgba=t["rgba"], friction=t["friction"])

@@ -1,8 +1,8 @@
 """Forward kinematics, Jacobian and damped-least-squares IK of a site on the robot description.
 
 Works on any MjModel that contains the LWR4 description (the bare MJCF or the full world), using
-a private MjData so it never disturbs a running simulation. The controller package reuses it, so
-it depends on nothing but mujoco and numpy (plus the Zone type for the glance-pose helper).
+a private MjData so it never disturbs a running simulation. The controllers and the simulator
+share it; it needs mujoco (the MJCF is the one robot description) but no simulator.
 
 Quaternions are (w, x, y, z), MuJoCo's order. Positions and rotations are in the world frame.
 """
@@ -11,25 +11,13 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import mujoco
 import numpy as np
+from haptic_common.zones import mat_to_quat
 
-from . import paths
-
-DEFAULT_SITE = "myrmex_sensor"
-DEFAULT_JOINTS = tuple(f"lwr_joint_{i}" for i in range(1, 8))
-PHI_LIMIT = 0.3 * np.pi
-
-
-class ZoneLike(Protocol):
-    """Anything with a zone frame (haptic_sim.world.Zone satisfies this)."""
-
-    origin: np.ndarray
-    half_width: float
-
-    def rotation(self) -> np.ndarray: ...
+from .robot import default_robot
 
 
 def quat_to_mat(quat: Sequence[float]) -> np.ndarray:
@@ -37,26 +25,6 @@ def quat_to_mat(quat: Sequence[float]) -> np.ndarray:
     mat = np.zeros(9)
     mujoco.mju_quat2Mat(mat, np.asarray(quat, dtype=float))
     return mat.reshape(3, 3)
-
-
-def mat_to_quat(mat: np.ndarray) -> np.ndarray:
-    """Unit quaternion (w, x, y, z, with w >= 0) of a proper 3x3 rotation matrix."""
-    mat = np.asarray(mat, dtype=float)
-    if abs(np.linalg.det(mat) - 1.0) > 1e-6:
-        raise ValueError("rotation matrix must be proper (det = +1)")
-    quat = np.zeros(4)
-    mujoco.mju_mat2Quat(quat, mat.ravel())
-    return quat if quat[0] >= 0 else -quat
-
-
-def rot_x(angle: float) -> np.ndarray:
-    c, s = np.cos(angle), np.sin(angle)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
-def rot_y(angle: float) -> np.ndarray:
-    c, s = np.cos(angle), np.sin(angle)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 
 
 def orientation_error(quat_target: np.ndarray, quat: np.ndarray) -> np.ndarray:
@@ -72,34 +40,16 @@ def orientation_error(quat_target: np.ndarray, quat: np.ndarray) -> np.ndarray:
     return vel
 
 
-def zone_sensor_pose(zone: ZoneLike, x: float, phi: float, height: float) -> np.ndarray:
-    """World 4x4 pose of the sensor frame for a glance at (x, phi) in ``zone``.
-
-    The pad face centre sits ``height`` above the zone surface at x * half_width along the zone's
-    x axis; the face points down (sensor z = -zone z) and is then tilted by ``phi`` about the
-    zone's y axis: R = R_zone Ry(phi) Ry(pi). So sensor y = zone y and sensor x = -zone x when
-    phi = 0 (the LWR4 reaches face-down poses by bending in its x-z plane, which flips x).
-    """
-    vals = np.array([x, phi, height], dtype=float)
-    if not np.all(np.isfinite(vals)):
-        raise ValueError(f"glance parameters must be finite, got x={x}, phi={phi}, h={height}")
-    if abs(x) > 1.0 + 1e-9:
-        raise ValueError(f"x must be in [-1, 1], got {x}")
-    if abs(phi) > PHI_LIMIT + 1e-9:
-        raise ValueError(f"phi must be in [-0.3 pi, 0.3 pi], got {phi}")
-    rz = zone.rotation()
-    pose = np.eye(4)
-    pose[:3, :3] = rz @ rot_y(phi + np.pi)
-    pose[:3, 3] = np.asarray(zone.origin) + rz @ np.array([x * zone.half_width, 0.0, height])
-    return pose
-
-
 class Kinematics:
     """FK / Jacobian / IK of one site, driven by the named hinge joints."""
 
-    def __init__(self, model: mujoco.MjModel, site: str = DEFAULT_SITE,
-                 joints: Sequence[str] = DEFAULT_JOINTS, damping: float = 0.05) -> None:
+    def __init__(self, model: mujoco.MjModel, site: str | None = None,
+                 joints: Sequence[str] | None = None, damping: float = 0.05) -> None:
+        robot = default_robot()
+        site = site or robot.robot["tool_site"]
+        joints = tuple(joints) if joints is not None else robot.joints
         self.model = model
+        self.joint_names = tuple(joints)
         self.data = mujoco.MjData(model)
         self.site_id = model.site(site).id
         ids = [model.joint(j).id for j in joints]
@@ -114,7 +64,7 @@ class Kinematics:
     @classmethod
     def from_description(cls, path: str | Path | None = None, **kw: Any) -> Kinematics:
         """Kinematics on the bare robot MJCF (default: the package's description)."""
-        path = path if path is not None else paths.description_path()
+        path = path if path is not None else default_robot().description_file()
         return cls(mujoco.MjModel.from_xml_path(str(path)), **kw)
 
     @property

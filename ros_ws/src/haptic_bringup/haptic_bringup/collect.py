@@ -24,11 +24,13 @@ import threading
 import time
 from pathlib import Path
 
-from .dataset import DatasetError, DatasetSpec, assemble, load_dataset, part_path
+from ham_agent.dataset import DatasetError, DatasetSpec, assemble, load_dataset, part_path
 
 VERSION = "ham_agent collect_dataset 1"
 SOURCES = {  # files whose content defines the data (hashed into the metadata)
-    "haptic_sim": ["description/lwr4_myrmex.xml", "config/world.yaml", "config/sim.yaml"],
+    "haptic_description": ["description/lwr4_myrmex.xml", "config/robot.yaml"],
+    "haptic_common": ["config/zones.yaml"],
+    "haptic_sim": ["config/world.yaml", "config/sim.yaml"],
     "haptic_glance_controller": ["config/cartesian_impedance_controller.yaml",
                                  "config/glance_controller.yaml"],
     "haptic_bringup": ["graphs/glance.yaml"],
@@ -43,7 +45,8 @@ def provenance() -> dict:
     """Versions and content hashes of everything that shapes the recorded data."""
     import mujoco
     import numpy as np
-    from haptic_bringup.graph_spec import share_dir
+
+    from .graph_spec import share_dir
 
     files = {}
     for pkg, rels in SOURCES.items():
@@ -64,7 +67,7 @@ class Worker:
     """One robot stack + one collector in a leased domain."""
 
     def __init__(self, k: int, rows: list[tuple[int, int]], args, parts: Path) -> None:
-        from haptic_bringup.processes import DomainLease, resolve_executable, spawn
+        from .processes import DomainLease, resolve_executable, spawn
 
         self.k, self.rows, self.done = k, rows, 0
         self.lease = DomainLease()
@@ -95,7 +98,7 @@ class Worker:
                     log.flush()
 
     def stop(self) -> None:
-        from haptic_bringup.processes import stop
+        from .processes import stop
 
         stop([self.proc, self.graph], grace_s=5.0)
         self.thread.join(timeout=2.0)

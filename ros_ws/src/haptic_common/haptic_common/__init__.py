@@ -1,0 +1,1 @@
+"""Shared, simulator-free pieces of the haptic-glance stack."""

@@ -1,0 +1,159 @@
+"""Spinning patterns shared by the nodes and command-line clients.
+
+- `helper_node` + `spin_with_helper`: a node whose action handlers block (a glance runs for
+  seconds) runs on a small multi-threaded executor, and its high-rate subscriptions and its
+  clients live on a helper node spun by its own single-threaded executor in a thread. Why:
+  rclpy 7.1's executors re-run a pending coroutine task before waiting on anything else, so an
+  `async` handler awaiting a Future starves every subscription (measured: 0 messages while it
+  waits), and a multi-threaded executor delivered 7 of 750 sensor messages in 6 s at 100 %
+  CPU. The helper gets the process's arguments (remaps, namespace, node-specific remaps of the
+  main node), so `--ros-args -r tactile/image:=/myrmex/image` reaches its topics.
+- `call`, `run_action`: blocking service / action calls from a plain script's node, with a
+  deadline; `wait_future`: the same from a thread while another thread spins the client's node.
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import rclpy
+from rclpy.action import ActionClient
+from rclpy.executors import (
+    ExternalShutdownException,
+    MultiThreadedExecutor,
+    SingleThreadedExecutor,
+)
+from rclpy.node import Node
+from rclpy.task import Future
+
+REMAP_FLAGS = ("-r", "--remap")
+
+
+def node_remaps(node_name: str, argv: Sequence[str]) -> list[str]:
+    """The `from:=to` rules of `argv`'s `--ros-args` sections aimed at node `node_name`
+    (`node_name:from:=to`), without the node prefix; `__node` renames excluded."""
+    rules, in_ros, it = [], False, iter(argv)
+    for tok in it:
+        if tok == "--ros-args":
+            in_ros = True
+        elif tok == "--":
+            in_ros = False
+        elif in_ros and tok in REMAP_FLAGS:
+            rule = next(it, "")
+            prefix, sep, rest = rule.partition(":")
+            if sep and not prefix.startswith("/") and prefix == node_name and ":=" in rest \
+                    and not rest.startswith("__node"):
+                rules.append(rest)
+    return rules
+
+
+def helper_node(node: Node, suffix: str, argv: Sequence[str] | None = None) -> Node:
+    """A helper node `<node's name>_<suffix>` in the same context that follows every remap the
+    process got: global ones and namespaces (global arguments) and the main node's
+    node-specific ones (copied into the helper's own arguments)."""
+    argv = sys.argv if argv is None else argv
+    local = ["--ros-args", "-r", f"__node:={node.get_name()}_{suffix}"]
+    for rule in node_remaps(node.get_name(), argv):
+        local += ["-r", rule]
+    return Node(f"{node.get_name()}_{suffix}", context=node.context, cli_args=local,
+                use_global_arguments=True)
+
+
+def spin(executor) -> None:
+    """Spin until shutdown; Ctrl-C and a shutdown racing the spin end it quietly."""
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception:  # a helper thread racing rclpy's shutdown (invalid context)
+        if rclpy.ok():
+            raise
+
+
+def spin_with_helper(node: Node, helper: Node, helper_name: str = "helper",
+                     threads: int = 3) -> None:
+    """Spin `node` on a small multi-threaded executor and `helper` on its own thread until
+    shutdown, then shut everything down and destroy both nodes."""
+    io_executor = SingleThreadedExecutor()
+    io_executor.add_node(helper)
+    io_thread = threading.Thread(target=spin, args=(io_executor,), name=helper_name,
+                                 daemon=True)
+    io_thread.start()
+    executor = MultiThreadedExecutor(num_threads=threads)
+    executor.add_node(node)
+    try:
+        spin(executor)
+    finally:
+        rclpy.try_shutdown()
+        io_thread.join(timeout=5.0)
+        io_executor.shutdown()
+        executor.shutdown()
+        helper.destroy_node()
+        node.destroy_node()
+
+
+def call(node: Node, client, request, timeout: float):
+    """Call a service and spin `node` until the answer; TimeoutError after `timeout` s."""
+    future = client.call_async(request)
+    try:
+        return spin_until(node, future, timeout, f"no answer from '{client.srv_name}'")
+    except TimeoutError:
+        client.remove_pending_request(future)
+        raise
+
+
+def spin_until(node: Node, future: Future, timeout: float, what: str) -> Any:
+    """Spin `node` until `future` is done; its result, or TimeoutError naming `what`."""
+    deadline = time.monotonic() + timeout
+    while not future.done():
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"{what} in {timeout:g} s")
+        rclpy.spin_once(node, timeout_sec=0.05)
+    return future.result()
+
+
+def wait_future(future: Future, timeout: float, what: str) -> Any:
+    """Block this thread until `future` (completed by another thread's executor) is done."""
+    done = threading.Event()
+    future.add_done_callback(lambda _f: done.set())
+    if not done.wait(timeout):
+        raise TimeoutError(f"{what} in {timeout:g} s")
+    return future.result()
+
+
+class ActionRejected(RuntimeError):
+    """The action server rejected the goal."""
+
+
+def run_action(client: ActionClient, goal, timeout: float,
+               feedback: Callable[[Any], None] | None = None,
+               node: Node | None = None) -> tuple[Any, int]:
+    """Send `goal` and wait for its result: (result, GoalStatus code).
+
+    With `node`, spins it here (a script); without, another thread spins the client's node.
+    On timeout the goal is cancelled and TimeoutError raised; ActionRejected if rejected.
+    """
+    name = client._action_name
+
+    def wait(fut: Future, t: float, what: str) -> Any:
+        if node is not None:
+            return spin_until(node, fut, t, what)
+        return wait_future(fut, t, what)
+
+    deadline = time.monotonic() + timeout
+    cb = (lambda msg: feedback(msg.feedback)) if feedback is not None else None
+    handle = wait(client.send_goal_async(goal, feedback_callback=cb), timeout,
+                  f"'{name}' did not accept the goal")
+    if not handle.accepted:
+        raise ActionRejected(f"'{name}' rejected the goal")
+    try:
+        res = wait(handle.get_result_async(), max(0.0, deadline - time.monotonic()),
+                   f"no result from '{name}'")
+    except TimeoutError:
+        handle.cancel_goal_async()
+        raise
+    return res.result, res.status

@@ -1,0 +1,1 @@
+"""The robot description of haptic-glance (MJCF, robot YAML, kinematics)."""

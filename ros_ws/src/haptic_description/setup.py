@@ -1,0 +1,23 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "haptic_description"
+DATA_DIRS = ["config", "description"]
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+    ]
+    + [(f"share/{PACKAGE}/{d}", glob(f"{d}/*.*")) for d in DATA_DIRS],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="haptic-glance developers",
+    maintainer_email="dev@haptic-glance.org",
+    description="The robot description of haptic-glance: MJCF, robot YAML, kinematics",
+    license="Apache-2.0",
+)

@@ -1,0 +1,111 @@
+"""The packages match a robot deployment: nothing but the sim imports the sim, and every
+package.xml declares what its code imports and its graphs run."""
+
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+import textwrap
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pytest
+import yaml
+
+SRC = Path(__file__).resolve().parents[2] / "ros_ws" / "src"
+PY_PACKAGES = sorted(p.parent.name for p in SRC.glob("*/setup.py"))
+WORKSPACE = {p.parent.name for p in SRC.glob("*/package.xml")}
+# Python import -> rosdep key (pip-only packages have none: they must be named in a comment)
+ROSDEP = {"numpy": "python3-numpy", "yaml": "python3-yaml", "h5py": "python3-h5py",
+          "tqdm": "python3-tqdm", "matplotlib": "python3-matplotlib", "PIL": "python3-pil"}
+PIP_ONLY = {"mujoco", "torch"}
+ROS = {"rclpy", "builtin_interfaces", "std_msgs", "sensor_msgs", "geometry_msgs", "std_srvs",
+       "rosgraph_msgs", "action_msgs", "ament_index_python"}
+NOT_ON_ROBOT = {"haptic_sim"}  # the simulator: a robot computer runs without it
+
+
+def imports_of(package: str) -> set[str]:
+    """Top-level modules imported anywhere in a package's Python code (setup.py excluded)."""
+    out: set[str] = set()
+    for path in (SRC / package / package).rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                out |= {a.name.split(".")[0] for a in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                out.add(node.module.split(".")[0])
+    return out
+
+
+def declared(package: str) -> tuple[set[str], str]:
+    text = (SRC / package / "package.xml").read_text()
+    root = ET.fromstring(text)
+    deps = {e.text.strip() for tag in ("depend", "exec_depend", "build_depend")
+            for e in root.iter(tag) if e.text}
+    return deps, text
+
+
+def graph_packages(package: str) -> set[str]:
+    out = set()
+    for graph in (SRC / package).glob("graphs/*.yaml"):
+        out |= {n["package"] for n in yaml.safe_load(graph.read_text())["nodes"]
+                if "package" in n}
+    return out
+
+
+@pytest.mark.parametrize("package", PY_PACKAGES)
+def test_package_xml_declares_what_the_code_imports_and_runs(package: str) -> None:
+    deps, text = declared(package)
+    used = imports_of(package) | graph_packages(package)
+    needed = set()
+    for mod in used - {package}:
+        if mod in WORKSPACE or mod in ROS:
+            needed.add(mod)
+        elif mod in ROSDEP:
+            needed.add(ROSDEP[mod])
+        elif mod in PIP_ONLY:
+            assert f"{mod} (pip" in text, f"{package}: imports {mod}; say so in a comment"
+    assert needed <= deps, f"{package}/package.xml lacks {sorted(needed - deps)}"
+    # and declares no workspace package it neither imports nor runs
+    unused = {d for d in deps & WORKSPACE if d not in used and d != "haptic_msgs"}
+    assert not unused, f"{package}/package.xml declares unused {sorted(unused)}"
+
+
+@pytest.mark.parametrize("package", ["haptic_common", "haptic_description",
+                                     "haptic_glance_controller", "ham_agent"])
+def test_robot_side_packages_do_not_depend_on_the_simulator(package: str) -> None:
+    deps, _ = declared(package)
+    assert not (imports_of(package) | deps) & NOT_ON_ROBOT
+
+
+def test_robot_side_modules_import_with_the_simulator_unimportable() -> None:
+    """Every module of the robot-side packages imports in a process where `haptic_sim` (and,
+    for haptic_common, `mujoco` too) cannot be imported."""
+    modules = []
+    for package in ("haptic_common", "haptic_description", "haptic_glance_controller",
+                    "ham_agent"):
+        for path in sorted((SRC / package / package).glob("*.py")):
+            modules.append(f"{package}.{path.stem}" if path.stem != "__init__" else package)
+    script = textwrap.dedent(f"""
+        import importlib, importlib.abc, sys
+
+        class Block(importlib.abc.MetaPathFinder):
+            def __init__(self, names):
+                self.names = names
+            def find_spec(self, name, path=None, target=None):
+                if name.split(".")[0] in self.names:
+                    raise ImportError(f"{{name}} is blocked (not on the robot computer)")
+                return None
+
+        sys.meta_path.insert(0, Block({{"haptic_sim", "mujoco"}}))
+        import haptic_common.messages, haptic_common.zones, haptic_common.validation
+        import haptic_common.spinning, haptic_common.paths
+        sys.meta_path[0] = Block({{"haptic_sim"}})
+        for name in {modules!r}:
+            importlib.import_module(name)
+        print("imported", len({modules!r}))
+    """)
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert f"imported {len(modules)}" in out.stdout

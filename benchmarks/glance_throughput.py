@@ -1,7 +1,7 @@
 """Haptic glances per second through the node graph beside the same glances in a bare loop.
 
   graph  sim_node (lockstep) + cartesian_controller_node + glance_node as separate processes,
-         glances requested through execute_glance (what the dataset collector and agent do)
+         glances requested as execute_glance action goals (what the collector and agent do)
   bare   the same simulator, controller and state machine ticked in one plain Python loop
          (haptic_glance_controller.plain_loop), no ROS
 Same poses on the same objects in both; prints the outcome and peak pad force per glance.
@@ -30,7 +30,8 @@ from haptic_description.kinematics import Kinematics  # noqa: E402
 from haptic_glance_controller.glance_machine import GlanceMachine, Outcome  # noqa: E402
 from haptic_glance_controller.impedance_control import CartesianImpedanceController  # noqa: E402
 from haptic_glance_controller.plain_loop import run_glance  # noqa: E402
-from haptic_msgs.srv import ExecuteGlance, PlaceObject  # noqa: E402
+from haptic_msgs.action import ExecuteGlance  # noqa: E402
+from haptic_msgs.srv import PlaceObject  # noqa: E402
 from haptic_sim.simulator import HapticSimulator  # noqa: E402
 
 sys.path.insert(0, str(REPO / "tests"))
@@ -74,14 +75,15 @@ def graph(glances: list[tuple[str, float, float]], log_dir: Path
                         / "config/cartesian_impedance_controller.yaml"])
         g.start("glance_controller", "haptic_glance_controller", "glance_node",
                 params=[share_dir("haptic_glance_controller") / "config/glance_controller.yaml"])
-        glance = g.client(ExecuteGlance, "execute_glance", timeout=30)
+        glance = g.action_client(ExecuteGlance, "execute_glance", timeout=30)
         place = g.client(PlaceObject, "sim/place_object", timeout=30)
         time.sleep(1.0)  # let the controller see joint states
         out = []
         t0 = time.perf_counter()
         for obj, x, phi in glances:
             assert g.call(place, PlaceObject.Request(object=obj, zone=ZONE)).success
-            res = g.call(glance, ExecuteGlance.Request(zone=ZONE, x=x, phi=phi), timeout=120)
+            res, _ = g.run_action(glance, ExecuteGlance.Goal(zone=ZONE, x=x, phi=phi),
+                                  timeout=120)
             out.append((Outcome(res.outcome).name, res.peak_force))
         return time.perf_counter() - t0, out
     finally:

@@ -308,7 +308,7 @@ def test_the_machine_filters_late_controller_reports(machine: GlanceMachine) -> 
     stop = type("Stop", (), {"kind": "high_force", "value": 16.0, "threshold": 15.0})()
     a = machine.on_tick(t + 0.2, CS.MOVING, force=f, deviation_event=stop)
     assert a.result is None and machine.phase == Phase.GO_UP
-    old_target = sent.pos + [0.0, 0.0, -0.05]
+    old_target = sent.pos + np.array([0.0, 0.0, -0.05])
     assert machine.on_tick(t + 1.0, CS.REACHED, force=f,
                            controller_target=old_target).result is None
     done = machine.on_tick(t + 1.1, CS.REACHED, force=f, controller_target=sent.pos)

@@ -238,17 +238,17 @@ def test_force_stop_and_its_tare_run_in_the_core(sim: HapticSimulator,
     cycle(sim, ctrl, 5)
     assert ctrl.state == State.MOVING
     q = sim.joint_state()[0]
-    cmd = ctrl.update(q, sim.time, sim.time, f_free + [0.0, 0.0, 4.9])
+    cmd = ctrl.update(q, sim.time, sim.time, f_free + np.array([0.0, 0.0, 4.9]))
     assert cmd is not None and cmd.event is None and ctrl.state == State.MOVING
-    cmd = ctrl.update(q, sim.time, sim.time, f_free + [0.0, 0.0, 5.2])
+    cmd = ctrl.update(q, sim.time, sim.time, f_free + np.array([0.0, 0.0, 5.2]))
     assert ctrl.state == State.STOPPED and cmd.event.kind == "high_force"
     assert cmd.event.value == pytest.approx(5.2) and cmd.event.threshold == 5.0
     np.testing.assert_allclose(cmd.q, q)  # holds the measured pose
     ctrl.set_target(*down, now=sim.time, max_contact_force=5.0)  # same tare: stops at once
-    cmd = ctrl.update(q, sim.time, sim.time, f_free + [0.0, 0.0, 5.2])
+    cmd = ctrl.update(q, sim.time, sim.time, f_free + np.array([0.0, 0.0, 5.2]))
     assert ctrl.state == State.STOPPED and cmd.event.kind == "high_force"
     ctrl.set_target(*pose(sim, "zone_1", 0.0, 0.0, 0.1), now=sim.time)  # not probing: no stop
-    cmd = ctrl.update(q, sim.time, sim.time, f_free + [0.0, 0.0, 50.0])
+    cmd = ctrl.update(q, sim.time, sim.time, f_free + np.array([0.0, 0.0, 50.0]))
     assert ctrl.state == State.MOVING and cmd.event is None
     assert ctrl.update(q, sim.time, sim.time, [math.nan, 0.0, 0.0]) is None
     assert ctrl.state == State.ERROR and "F/T" in ctrl.message

@@ -31,6 +31,7 @@ from rclpy.node import Node
 from rclpy.task import Future
 
 REMAP_FLAGS = ("-r", "--remap")
+CANCEL_WAIT_S = 15.0  # s: a cancelled glance still goes back up
 
 
 def node_remaps(node_name: str, argv: Sequence[str]) -> list[str]:
@@ -136,6 +137,8 @@ def run_action(client: ActionClient, goal, timeout: float,
 
     With `node`, spins it here (a script); without, another thread spins the client's node.
     On timeout the goal is cancelled and TimeoutError raised; ActionRejected if rejected.
+    Ctrl-C (KeyboardInterrupt) cancels the goal and waits up to CANCEL_WAIT_S for it to end
+    (a glance goes back up first) before it propagates.
     """
     name = client._action_name
 
@@ -150,10 +153,17 @@ def run_action(client: ActionClient, goal, timeout: float,
                   f"'{name}' did not accept the goal")
     if not handle.accepted:
         raise ActionRejected(f"'{name}' rejected the goal")
+    result = handle.get_result_async()
     try:
-        res = wait(handle.get_result_async(), max(0.0, deadline - time.monotonic()),
-                   f"no result from '{name}'")
+        res = wait(result, max(0.0, deadline - time.monotonic()), f"no result from '{name}'")
     except TimeoutError:
         handle.cancel_goal_async()
+        raise
+    except KeyboardInterrupt:
+        handle.cancel_goal_async()
+        try:
+            wait(result, CANCEL_WAIT_S, f"'{name}' did not end after the cancel")
+        except (TimeoutError, KeyboardInterrupt):
+            pass
         raise
     return res.result, res.status

@@ -1,9 +1,10 @@
-"""`glance_cli`: run haptic glances from the command line (there is no `ros2 service call`).
+"""`glance_cli`: run haptic glances from the command line (there is no `ros2 action send_goal`).
 
     glance_cli --object cuboid --zone zone_1 --x 0.0 0.5 --phi 0.0 0.628
 places the object through the simulator's sim/place_object (if that service exists), runs one
-glance per (x, phi) pair through execute_glance and prints each outcome; exits 1 on a failure
-to reach the services, 0 otherwise.
+glance per (x, phi) pair as an execute_glance goal and prints each outcome; exits 1 on a failure
+to reach the services, 130 on Ctrl-C (which cancels the running glance: the arm goes back up),
+0 otherwise.
 """
 
 from __future__ import annotations
@@ -64,6 +65,9 @@ def main(argv: list[str] | None = None) -> int:
     except (TimeoutError, ActionRejected) as exc:
         print(f"glance_cli: {exc}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:
+        print("glance_cli: interrupted; the running glance was cancelled", file=sys.stderr)
+        return 130
     finally:
         node.destroy_node()
         rclpy.try_shutdown()

@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import math
+import signal
+import subprocess
 import time
 
 import numpy as np
 import pytest
 from action_msgs.msg import GoalStatus
 from geometry_msgs.msg import PoseStamped
+from haptic_bringup.processes import resolve_executable
 from haptic_common.messages import msg_to_image, to_seconds
 from haptic_msgs.action import ExecuteGlance
 from haptic_msgs.msg import ControllerState, GlanceState
@@ -175,3 +178,21 @@ def test_a_missing_controller_gets_a_clear_error(ros_graph):
     glance = ros_graph.action_client(ExecuteGlance, "execute_glance", timeout=30)
     res, _ = ros_graph.run_action(glance, ExecuteGlance.Goal(zone="zone_1", x=0.0, phi=0.0))
     assert res.outcome == R.ERROR and "no Cartesian controller" in res.message
+
+
+def test_ctrl_c_in_glance_cli_cancels_the_running_glance(stack):
+    states: list[GlanceState] = []
+    stack.g.node.create_subscription(GlanceState, "glance/state", states.append, 10)
+    cli = subprocess.Popen([str(resolve_executable("haptic_glance_controller", "glance_cli")),
+                            "--x", "0.0", "--phi", "0.0"], env=stack.g.env,
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        stack.g.spin_until(lambda: any(s.state == GlanceState.GO_DOWN for s in states), 30,
+                           "the CLI's glance to reach Go Down")
+        cli.send_signal(signal.SIGINT)
+        _, err = cli.communicate(timeout=20)
+    finally:
+        cli.kill()
+    assert cli.returncode == 130 and "cancelled" in err, err
+    stack.g.spin_until(lambda: states[-1].state == GlanceState.DONE, 10, "the end of the glance")
+    assert states[-1].outcome == R.CANCELED

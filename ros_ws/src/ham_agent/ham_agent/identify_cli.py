@@ -18,6 +18,7 @@ from haptic_msgs.action import ExecuteGlance, IdentifyObject
 from haptic_msgs.srv import PlaceObject
 from rclpy.action import ActionClient
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 OUTCOMES = {v: k for k, v in vars(ExecuteGlance.Result).items()
             if k.isupper() and isinstance(v, int)}
@@ -31,7 +32,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--glances", type=int, default=0, help="0: the agent's default")
     parser.add_argument("--timeout", type=float, default=300.0, help="s per identification")
     args, ros_args = parser.parse_known_args(argv)
-    rclpy.init(args=ros_args)
+    # Ctrl-C must leave the context alive: the running goal is cancelled through it.
+    rclpy.init(args=ros_args, signal_handler_options=SignalHandlerOptions.NO)
     node = Node("identify_cli")
     right = 0
     try:
@@ -65,6 +67,10 @@ def main(argv: list[str] | None = None) -> int:
     except (TimeoutError, ActionRejected) as exc:
         print(f"identify_cli: {exc}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:
+        print("identify_cli: interrupted; the running identification was cancelled",
+              file=sys.stderr)
+        return 130
     finally:
         node.destroy_node()
         rclpy.try_shutdown()

@@ -19,6 +19,7 @@ from haptic_msgs.action import ExecuteGlance
 from haptic_msgs.srv import PlaceObject
 from rclpy.action import ActionClient
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 OUTCOMES = {v: k for k, v in vars(ExecuteGlance.Result).items()
             if k.isupper() and isinstance(v, int)}
@@ -34,7 +35,8 @@ def main(argv: list[str] | None = None) -> int:
     args, ros_args = parser.parse_known_args(argv)
     if len(args.x) != len(args.phi):
         parser.error("--x and --phi need the same number of values")
-    rclpy.init(args=ros_args)
+    # Ctrl-C must leave the context alive: the running goal is cancelled through it.
+    rclpy.init(args=ros_args, signal_handler_options=SignalHandlerOptions.NO)
     node = Node("glance_cli")
     try:
         glance = ActionClient(node, ExecuteGlance, "execute_glance")

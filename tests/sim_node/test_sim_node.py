@@ -25,6 +25,7 @@ CONFIG = WorldConfig.load()
 SIM_PARAMS = yaml.safe_load(
     (share_dir("haptic_sim") / "config" / "sim.yaml").read_text())["haptic_sim"]["ros__parameters"]
 STATE_PERIOD = 1.0 / SIM_PARAMS["state_rate"]  # s of sim time per lockstep command
+STEP = 0.5 * CONFIG.robot_config.robot["max_command_step"]  # rad per command, well inside
 KIN = Kinematics.from_description()
 
 
@@ -71,9 +72,16 @@ class SimPeer:
         self.g.spin_until(done, 60, f"{seconds} s of sim time")
 
     def command(self, q: np.ndarray, **kw) -> None:
-        self.last_cmd = JointImpedanceCommand(name=CONFIG.joint_names(),
-                                              position=[float(v) for v in q], **kw)
-        self.cmd.publish(self.last_cmd)
+        """Go to q in steps the driver contract accepts (<= STEP rad per command), as a
+        controller's trajectory would."""
+        start = np.array(self.last_cmd.position) if self.last_cmd is not None else self.q()
+        n = max(1, math.ceil(np.abs(np.asarray(q) - start).max() / STEP))
+        for k in range(1, n + 1):
+            qk = start + (np.asarray(q) - start) * k / n
+            self.last_cmd = JointImpedanceCommand(name=CONFIG.joint_names(),
+                                                  position=[float(v) for v in qk], **kw)
+            self.cmd.publish(self.last_cmd)
+            self.g.executor.spin_once(timeout_sec=0.005)
 
     def q(self) -> np.ndarray:
         return np.array(self.latest["joint_states"].position)
@@ -193,7 +201,9 @@ def test_bad_joint_commands_are_refused_and_the_last_one_held(sim):
     for cmd in (JointImpedanceCommand(position=bad.tolist()),
                 JointImpedanceCommand(position=q[:6].tolist()),
                 JointImpedanceCommand(name=["a"] * 7, position=[0.0] * 7),
-                JointImpedanceCommand(position=q.tolist(), stiffness=[-1.0] * 7)):
+                JointImpedanceCommand(position=q.tolist(), stiffness=[-1.0] * 7),
+                JointImpedanceCommand(position=(q + 2 * STEP * np.eye(7)[1]).tolist()),  # jump
+                JointImpedanceCommand(position=np.r_[q[:6], 10.0].tolist())):  # out of range
         sim.cmd.publish(cmd)
     sim.wait_sim(1.0)
     pos, _ = KIN.fk(sim.q())

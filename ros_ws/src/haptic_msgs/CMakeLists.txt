@@ -19,6 +19,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/PlaceObject.srv"
   "srv/ResetSim.srv"
   "srv/GetSimInfo.srv"
+  "srv/GetDriverInfo.srv"
   "action/ExecuteGlance.action"
   "action/IdentifyObject.action"
   DEPENDENCIES builtin_interfaces std_msgs geometry_msgs sensor_msgs action_msgs

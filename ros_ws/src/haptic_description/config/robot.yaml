@@ -11,6 +11,12 @@ robot:
   # s: one joint_states / JointImpedanceCommand cycle (FRI allows 1-100 ms; 8 ms because each
   # cycle costs ~2 ms of CPU across the graph's Python nodes). The sim's state_rate is 1 / this.
   cycle_time: 0.008
+  # rad: the most a joint target may move from the last accepted command (the first: from the
+  # measured position) in one cycle; a larger jump is rejected, never clamped (the stack's
+  # glances step at most 0.063 rad, at a force stop; 0.15 rad/cycle = 19 rad/s).
+  max_command_step: 0.15
+  # s (wall): a driver that gets no command for this long holds the measured position
+  command_timeout: 0.5
   base_body: lwr_base                   # robot base frame (REP-105 style: lwr_base)
   tool_site: myrmex_sensor              # sensor frame: pad face centre, z out of the face
   ft_site: ft_site

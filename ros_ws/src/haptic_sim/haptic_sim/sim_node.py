@@ -16,6 +16,7 @@ import math
 import queue
 import sys
 import threading
+import time
 import traceback
 from collections.abc import Callable
 from concurrent.futures import Future
@@ -25,8 +26,10 @@ import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from haptic_common.messages import image_to_msg, pose_to_msg, stamp
+from haptic_description.command_guard import CommandGuard
+from haptic_description.kinematics import Kinematics
 from haptic_msgs.msg import JointImpedanceCommand
-from haptic_msgs.srv import GetSimInfo, PlaceObject, ResetSim
+from haptic_msgs.srv import GetDriverInfo, GetSimInfo, PlaceObject, ResetSim
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -65,6 +68,10 @@ class SimNode(Node):
         self.frames = {k: str(p[k]) for k in ("world_frame", "ft_frame", "tactile_frame")}
         self.description = str(self.sim.config.description_file())
         self.rejected_commands = 0
+        robot = self.sim.config.robot_config
+        self.guard = CommandGuard.for_robot(Kinematics(self.sim.model), robot)
+        self.command_timeout = float(robot.robot["command_timeout"])
+        self._last_command_time: float | None = None  # wall time of the last accepted command
 
         self._actions: queue.SimpleQueue[tuple[Callable[[], Any], Future | None]] = (
             queue.SimpleQueue()
@@ -80,6 +87,8 @@ class SimNode(Node):
         self.create_service(PlaceObject, "sim/place_object", self._on_place)
         self.create_service(ResetSim, "sim/reset", self._on_reset)
         self.create_service(GetSimInfo, "sim/info", self._on_info)
+        self.create_service(GetDriverInfo, "driver/info", self._on_driver_info)
+        self._rates = (float(p["state_rate"]), float(p["tactile_rate"]))
         self._joint_msg = JointState(name=list(self.sim.joint_names))
         self._clock_msg = Clock()
         self._wrench_msg = WrenchStamped()
@@ -115,6 +124,8 @@ class SimNode(Node):
                 for zone in list(self.sim.placements()):
                     self.sim.place_object(None, zone)
             self.sim.reset()
+            self.guard.reset()
+            self._last_command_time = None
             return "reset to home" + (", objects cleared" if req.clear_objects else "")
 
         return self._answer(reset, res)
@@ -156,39 +167,44 @@ class SimNode(Node):
 
         return self._submit(info, wait=True)
 
+    def _on_driver_info(self, _req, res: GetDriverInfo.Response) -> GetDriverInfo.Response:
+        g = self.guard
+        res.driver, res.mode = self.get_name(), "sim"
+        res.joint_names = list(g.joints)
+        res.joint_lower, res.joint_upper = g.lower.tolist(), g.upper.tolist()
+        res.max_stiffness, res.max_damping = g.max_stiffness.tolist(), g.max_damping.tolist()
+        res.max_command_step, res.command_timeout = g.max_step, self.command_timeout
+        res.state_rate, res.tactile_rate = self._rates
+        res.lockstep, res.rejected_commands = self.lockstep, self.rejected_commands
+        return res
+
     # ------------------------------------------------------------------ physics thread side
     def _apply_command(self, msg: JointImpedanceCommand) -> bool:
-        """Apply a command in the physics thread; a bad one is refused and the last one held."""
+        """Apply a command in the physics thread; a bad one is refused (CommandGuard: never
+        clamped) and the last one held."""
         try:
-            order = self._joint_order(list(msg.name))
-
-            def field(values, what: str) -> np.ndarray | None:
-                if len(values) == 0:
-                    return None
-                if len(values) != len(order):
-                    raise ValueError(f"{what} has {len(values)} entries, expected {len(order)}")
-                return np.asarray(values, dtype=float)[order]
-
-            q = field(msg.position, "position")
-            if q is None:
-                raise ValueError("position is empty")
-            self.sim.set_command(q, field(msg.stiffness, "stiffness"),
-                                 field(msg.damping, "damping"))
-            if len(msg.torque) and np.any(np.asarray(msg.torque) != 0.0):
-                raise ValueError("feed-forward torque is not supported by the simulated robot")
-            return True
+            ok = self.guard.check(msg.name, msg.position, msg.stiffness, msg.damping, msg.torque,
+                                  measured=self.sim.joint_state()[0])
         except ValueError as exc:
             self.rejected_commands += 1
             self.get_logger().error(f"rejected joint command (holding the last one): {exc}",
                                     throttle_duration_sec=1.0)
             return False
+        self.sim.set_command(ok.q, ok.stiffness, ok.damping)
+        self._last_command_time = time.monotonic()
+        return True
 
-    def _joint_order(self, names: list[str]) -> np.ndarray:
-        if not names:
-            return np.arange(len(self.sim.joint_names))
-        if sorted(names) != sorted(self.sim.joint_names):
-            raise ValueError(f"joint names {names} do not match {self.sim.joint_names}")
-        return np.array([names.index(n) for n in self.sim.joint_names])
+    def _hold_if_stale(self) -> None:
+        """No command for command_timeout s (wall: the commands come from a wall-clocked
+        stream, and a sim running faster than real time must not call them stale): hold the
+        measured position. Lockstep never gets here (it waits for commands)."""
+        t = self._last_command_time
+        if t is not None and time.monotonic() - t > self.command_timeout:
+            self.sim.set_command(self.sim.joint_state()[0])
+            self.guard.reset()
+            self._last_command_time = None
+            self.get_logger().warning(f"no joint command for {self.command_timeout:g} s: "
+                                      "holding the measured position")
 
     def _run_action(self, fn: Callable[[], Any], fut: Future | None) -> Any:
         try:
@@ -245,6 +261,7 @@ class SimNode(Node):
                         self._run_action(*self._actions.get_nowait())
                     except queue.Empty:
                         break
+                self._hold_if_stale()
             self.sim.step(self.steps_per_cycle)
             cycle += 1
             self.publish_state(with_tactile=cycle % self.tactile_every == 0)

@@ -1,0 +1,92 @@
+"""The driver side's check of a JointImpedanceCommand (docs/driver_contract.md): refuse, never
+clamp. One algorithm for every driver (the MuJoCo sim, the mock driver, a hardware driver), so
+the conformance suite tests the same rules everywhere.
+
+A command is accepted only if its joint names are the robot's (any order, or none: the robot's
+order), its position has one finite value per joint inside the joint range, it moves no joint
+further than ``max_step`` from the last accepted target (the first: from the measured position),
+its stiffness/damping (if given) are finite, >= 0 and within the robot's maxima, and it asks for
+no feed-forward torque. Anything else raises ValueError and leaves the guard unchanged.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Accepted:
+    q: np.ndarray  # joint targets in the robot's order (rad)
+    stiffness: np.ndarray | None  # None: keep the current gains
+    damping: np.ndarray | None
+
+
+class CommandGuard:
+    def __init__(self, joints: Sequence[str], lower: Sequence[float], upper: Sequence[float],
+                 max_stiffness: Sequence[float], max_damping: Sequence[float],
+                 max_step: float) -> None:
+        self.joints = tuple(joints)
+        self.lower, self.upper = np.asarray(lower, float), np.asarray(upper, float)
+        self.max_stiffness = np.asarray(max_stiffness, float)
+        self.max_damping = np.asarray(max_damping, float)
+        self.max_step = float(max_step)
+        self.last: np.ndarray | None = None  # last accepted target
+
+    @classmethod
+    def for_robot(cls, kin, robot) -> CommandGuard:
+        """The guard of a robot (RobotConfig) with the joint ranges of its MJCF (Kinematics)."""
+        imp = robot.impedance
+        return cls(robot.joints, kin.lower, kin.upper, imp.max_stiffness, imp.max_damping,
+                   float(robot.robot["max_command_step"]))
+
+    def reset(self) -> None:
+        """Forget the last target (after a restart or a stale-command hold)."""
+        self.last = None
+
+    def check(self, names: Sequence[str], position: Sequence[float],
+              stiffness: Sequence[float] = (), damping: Sequence[float] = (),
+              torque: Sequence[float] = (), measured: Sequence[float] | None = None) -> Accepted:
+        n = len(self.joints)
+        names = list(names)
+        if names and sorted(names) != sorted(self.joints):
+            raise ValueError(f"joint names {names} do not match {list(self.joints)}")
+        order = np.array([names.index(j) for j in self.joints]) if names else np.arange(n)
+
+        def field(values: Sequence[float], what: str) -> np.ndarray | None:
+            if len(values) == 0:
+                return None
+            if len(values) != n:
+                raise ValueError(f"{what} has {len(values)} entries, expected {n}")
+            arr = np.asarray(values, dtype=float)[order]
+            if not np.all(np.isfinite(arr)):
+                raise ValueError(f"{what} must be finite, got {arr.tolist()}")
+            return arr
+
+        q = field(position, "position")
+        if q is None:
+            raise ValueError("position is empty")
+        bad = (q < self.lower) | (q > self.upper)
+        if bad.any():
+            j = int(np.argmax(bad))
+            raise ValueError(f"{self.joints[j]} target {q[j]:.4f} rad is outside its range "
+                             f"[{self.lower[j]:.4f}, {self.upper[j]:.4f}]")
+        ref = self.last if self.last is not None else (
+            None if measured is None else np.asarray(measured, dtype=float))
+        if ref is not None:
+            jump = np.abs(q - ref)
+            if jump.max() > self.max_step:
+                j = int(np.argmax(jump))
+                raise ValueError(f"{self.joints[j]} target jumps {jump[j]:.4f} rad in one cycle "
+                                 f"(max {self.max_step:g})")
+        k, d = field(stiffness, "stiffness"), field(damping, "damping")
+        for what, v, vmax in (("stiffness", k, self.max_stiffness),
+                              ("damping", d, self.max_damping)):
+            if v is not None and ((v < 0).any() or (v > vmax).any()):
+                raise ValueError(f"{what} must be in [0, {vmax.tolist()}], got {v.tolist()}")
+        if len(torque) and np.any(np.asarray(torque, dtype=float) != 0.0):
+            raise ValueError("feed-forward torque is not supported")
+        self.last = q.copy()
+        return Accepted(q, k, d)

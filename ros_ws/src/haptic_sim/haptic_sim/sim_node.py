@@ -22,7 +22,6 @@ from collections.abc import Callable
 from concurrent.futures import Future
 from typing import Any
 
-import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from haptic_common.messages import image_to_msg, pose_to_msg, stamp

@@ -25,6 +25,7 @@ setup(
             "haptic_launch = haptic_bringup.launcher:main",
             "graph_monitor = haptic_bringup.graph_monitor:main",
             "collect_dataset = haptic_bringup.collect:main",
+            "driver_conformance = haptic_bringup.conformance:main",
         ],
     },
 )

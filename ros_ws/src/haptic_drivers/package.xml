@@ -4,9 +4,9 @@
   <name>haptic_drivers</name>
   <version>0.1.0</version>
   <description>The driver side of haptic-glance (docs/driver_contract.md): a physics-free mock
-    driver (kinematic arm, tactile and F/T from the cached dataset), adapters from the real
-    sensors' raw streams (Myrmex, F/T) to the contract's topics, and the driver conformance
-    suite any driver can run.</description>
+    driver (kinematic arm, tactile and F/T from the cached dataset) and adapters from the real
+    sensors' raw streams (Myrmex, F/T) to the contract's topics. The conformance suite that
+    checks any driver is haptic_bringup's driver_conformance (it starts graphs).</description>
   <maintainer email="dev@haptic-glance.org">haptic-glance developers</maintainer>
   <license>Apache-2.0</license>
 
@@ -21,10 +21,8 @@
   <exec_depend>haptic_common</exec_depend>
   <exec_depend>haptic_description</exec_depend>
   <exec_depend>ham_agent</exec_depend>
-  <exec_depend>haptic_bringup</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <exec_depend>python3-pytest</exec_depend>
   <!-- mujoco (pip, through haptic_description's kinematics): requirements.txt / the Dockerfile. -->
 
   <test_depend>python3-pytest</test_depend>

@@ -9,7 +9,6 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(exclude=["test"]),
-    package_data={PACKAGE: ["conformance/*.py"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
@@ -19,14 +18,13 @@ setup(
     zip_safe=True,
     maintainer="haptic-glance developers",
     maintainer_email="dev@haptic-glance.org",
-    description="Driver side of haptic-glance: mock driver, sensor adapters, conformance suite",
+    description="Driver side of haptic-glance: mock driver and sensor adapters",
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
             "mock_driver = haptic_drivers.mock_driver_node:main",
             "myrmex_adapter = haptic_drivers.myrmex_adapter_node:main",
             "ft_adapter = haptic_drivers.ft_adapter_node:main",
-            "driver_conformance = haptic_drivers.conformance.run:main",
         ],
     },
 )

@@ -1,1 +1,1 @@
-"""The driver side of haptic-glance: mock driver, sensor adapters, conformance suite."""
+"""The driver side of haptic-glance: mock driver and sensor adapters."""

@@ -235,7 +235,7 @@ def test_c6_bad_commands_are_rejected_without_motion(driver) -> None:
             position=q.tolist(), stiffness=(np.asarray(info.max_stiffness) * 2).tolist()),
     }
     for what, fields in bad.items():
-        before, rejected = driver.q(), driver.info().rejected_commands
+        rejected = driver.info().rejected_commands
         for _ in range(5):
             driver.cmd.publish(JointImpedanceCommand(name=list(info.joint_names), **fields))
             driver.spin(0.01)
@@ -247,7 +247,6 @@ def test_c6_bad_commands_are_rejected_without_motion(driver) -> None:
             f"(rejected_commands {rejected} -> {after})"
         assert moved < 2e-3, f"[C6] a command with {what} moved the arm {moved:.4f} rad"
         assert np.all(driver.q() >= lower - 1e-6) and np.all(driver.q() <= upper + 1e-6)
-        del before
 
 
 @needs_motion
@@ -256,7 +255,7 @@ def test_c7_a_small_slow_step_is_followed(driver) -> None:
     q0 = driver.q()
     target = q0.copy()
     target[-1] += 0.02  # the wrist joint, 0.02 rad over 1 s
-    n = int(round(1.0 * (info.state_rate or 125.0)))
+    n = round(1.0 * (info.state_rate or 125.0))
     for k in range(1, n + 1):
         driver.send(q0 + (target - q0) * k / n)
     driver.send(target, repeat=int(0.5 * (info.state_rate or 125.0)))

@@ -13,6 +13,7 @@ from haptic_description.robot import default_robot
 
 SRC = Path(__file__).resolve().parents[2] / "ros_ws" / "src"
 CTRL = SRC / "haptic_glance_controller"
+DRV = SRC / "haptic_drivers"
 # (node module, its YAML, the node name in the YAML, the module holding its DEFAULTS dict)
 NODES = [
     (CTRL / "haptic_glance_controller/cartesian_controller_node.py",
@@ -24,6 +25,12 @@ NODES = [
      "haptic_sim", "haptic_sim.sim_node"),
     (SRC / "ham_agent/ham_agent/agent_node.py", SRC / "ham_agent/config/ham_agent.yaml",
      "ham_agent", None),
+    (DRV / "haptic_drivers/mock_driver_node.py", DRV / "config/mock_driver.yaml", "mock_driver",
+     "haptic_drivers.mock_driver_node"),
+    (DRV / "haptic_drivers/myrmex_adapter_node.py", DRV / "config/adapters.yaml",
+     "myrmex_adapter", "haptic_drivers.myrmex_adapter"),
+    (DRV / "haptic_drivers/ft_adapter_node.py", DRV / "config/adapters.yaml", "ft_adapter",
+     "haptic_drivers.ft_adapter"),
 ]
 # Keys of a DEFAULTS dict that are the robot's (robot.yaml) and so not restated in node YAMLs.
 ROBOT_KEYS = {"stiffness", "damping", "max_stiffness", "max_damping", "move_stiffness"}
@@ -92,6 +99,9 @@ def test_rates_and_geometry_agree_with_their_owner() -> None:
     model = mujoco.MjModel.from_xml_path(str(robot.description_file()))
     housing = model.geom("myrmex_housing").size
     assert GLANCE["pad_half_extent"] == pytest.approx(float(max(housing[:2])))
+    from haptic_drivers.mock_robot import MockParams
+
+    assert MockParams().pad_half_extent == GLANCE["pad_half_extent"]
 
 
 def test_the_pose_space_has_one_source() -> None:

@@ -72,7 +72,7 @@ def test_package_xml_declares_what_the_code_imports_and_runs(package: str) -> No
 
 
 @pytest.mark.parametrize("package", ["haptic_common", "haptic_description",
-                                     "haptic_glance_controller", "ham_agent"])
+                                     "haptic_glance_controller", "ham_agent", "haptic_drivers"])
 def test_robot_side_packages_do_not_depend_on_the_simulator(package: str) -> None:
     deps, _ = declared(package)
     assert not (imports_of(package) | deps) & NOT_ON_ROBOT
@@ -83,7 +83,7 @@ def test_robot_side_modules_import_with_the_simulator_unimportable() -> None:
     for haptic_common, `mujoco` too) cannot be imported."""
     modules = []
     for package in ("haptic_common", "haptic_description", "haptic_glance_controller",
-                    "ham_agent"):
+                    "ham_agent", "haptic_drivers"):
         for path in sorted((SRC / package / package).glob("*.py")):
             modules.append(f"{package}.{path.stem}" if path.stem != "__init__" else package)
     script = textwrap.dedent(f"""

@@ -9,6 +9,10 @@
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>haptic_msgs</exec_depend>
+  <exec_depend>haptic_description</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>python3-pytest</exec_depend>
   <exec_depend>haptic_sim</exec_depend>
   <exec_depend>haptic_glance_controller</exec_depend>
   <exec_depend>ham_agent</exec_depend>

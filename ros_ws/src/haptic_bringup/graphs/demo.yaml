@@ -4,6 +4,7 @@ description: haptic-glance demo (sim + controllers + HAM agent; identifies the f
 params: [pkg://haptic_bringup/config/common.yaml]
 nodes:
   - name: haptic_sim
+    role: driver                # `haptic_launch GRAPH --driver mock|external` swaps it
     package: haptic_sim
     executable: sim_node
     params: [pkg://haptic_sim/config/sim.yaml]

@@ -3,6 +3,7 @@ description: haptic-glance stack (sim + controllers), serving execute_glance
 params: [pkg://haptic_bringup/config/common.yaml]
 nodes:
   - name: haptic_sim
+    role: driver                # `haptic_launch GRAPH --driver mock|external` swaps it
     package: haptic_sim
     executable: sim_node
     params: [pkg://haptic_sim/config/sim.yaml]

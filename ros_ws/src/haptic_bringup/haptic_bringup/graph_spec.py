@@ -13,7 +13,10 @@ the apt-ROS launch files (`launch/*.launch.py`) both read it, so they cannot dri
         parameters: {real_time_factor: 1.0}             # then these single overrides
         args: [--verbose]           # command-line arguments before --ros-args
         on_exit: fail               # fail (default): the graph fails if it exits;
-                                    # shutdown: its clean exit ends the whole graph with 0
+                                    # shutdown: its clean exit ends the whole graph with 0;
+                                    # done: a clean exit is its job done, others fail
+        role: driver                # the robot driver: `haptic_launch --driver sim|mock|
+                                    # external` swaps it (select_driver)
       - name: driver
         cmd: [python3, /path/to/driver.py]              # any command instead of package/exe
 
@@ -28,7 +31,9 @@ from pathlib import Path
 
 import yaml
 
-ON_EXIT = ("fail", "shutdown")
+ON_EXIT = ("fail", "shutdown", "done")
+DRIVERS = ("graph", "sim", "mock", "external")
+CONTRACT_TOPICS = ("joint_states", "ft_sensor/wrench", "tactile/image")
 
 
 class GraphError(ValueError):
@@ -49,6 +54,7 @@ class NodeSpec:
     remappings: dict[str, str] = field(default_factory=dict)
     env: dict[str, str] = field(default_factory=dict)
     on_exit: str = "fail"
+    role: str = ""
 
 
 @dataclass(frozen=True)
@@ -146,9 +152,44 @@ def load_graph(name_or_path: str) -> GraphSpec:
                 remappings={str(k): str(v) for k, v in raw.get("remappings", {}).items()},
                 env={str(k): str(v) for k, v in raw.get("env", {}).items()},
                 on_exit=on_exit,
+                role=str(raw.get("role", "")),
             )
         )
     names = [n.name for n in nodes]
     if len(set(names)) != len(names):
         raise GraphError(f"{path}: node names must be unique, got {names}")
     return GraphSpec(path=path, description=str(data.get("description", "")), nodes=tuple(nodes))
+
+
+def select_driver(graph: GraphSpec, driver: str) -> GraphSpec:
+    """The graph with its `role: driver` node swapped: `sim` (the MuJoCo sim), `mock` (the
+    physics-free mock driver), `external` (none: a driver you run, e.g. on the robot; a
+    `wait_for_driver` node fails the graph naming the first contract topic without data), or
+    `graph` (as written). The replaced node's `parameters` (e.g. lockstep) and remappings stay.
+    """
+    if driver not in DRIVERS:
+        raise GraphError(f"driver must be one of {DRIVERS}, got {driver!r}")
+    if driver == "graph":
+        return graph
+    drivers = [n for n in graph.nodes if n.role == "driver"]
+    if len(drivers) != 1:
+        raise GraphError(f"{graph.path}: --driver {driver} needs exactly one node with "
+                         f"'role: driver', found {len(drivers)}")
+    old = drivers[0]
+    common = tuple(p for p in old.params if "haptic_bringup" in str(p))
+    if driver == "external":
+        new = NodeSpec(name="wait_for_driver", package="haptic_bringup",
+                       executable="wait_for_driver", params=common,
+                       remappings=dict(old.remappings), on_exit="done")
+    else:
+        pkg, exe, cfg = {"sim": ("haptic_sim", "sim_node", "config/sim.yaml"),
+                         "mock": ("haptic_drivers", "mock_driver", "config/mock_driver.yaml")
+                         }[driver]
+        name = {"sim": "haptic_sim", "mock": "mock_driver"}[driver]
+        keep = {k: v for k, v in old.parameters.items() if k in ("lockstep", "seed")}
+        new = NodeSpec(name=name, package=pkg, executable=exe,
+                       params=common + (share_dir(pkg) / cfg,), parameters=keep,
+                       remappings=dict(old.remappings), role="driver")
+    nodes = tuple(new if n is old else n for n in graph.nodes)
+    return GraphSpec(path=graph.path, description=f"{graph.description} [driver: {driver}]",
+                     nodes=nodes)

@@ -23,7 +23,14 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from haptic_bringup.graph_spec import GraphError, GraphSpec, NodeSpec, load_graph
+from haptic_bringup.graph_spec import (
+    DRIVERS,
+    GraphError,
+    GraphSpec,
+    NodeSpec,
+    load_graph,
+    select_driver,
+)
 from haptic_bringup.processes import (
     ExecutableNotFound,
     check_domain_id,
@@ -117,6 +124,11 @@ class Launcher:
                 rc = proc.poll()
                 if rc is None:
                     continue
+                if specs[name].on_exit == "done" and rc == 0:
+                    self._drain()
+                    self._log(f"{name} finished its job")
+                    del self.procs[name]
+                    break
                 if specs[name].on_exit == "shutdown" and rc == 0:
                     self.request_stop(f"{name} finished")
                 else:
@@ -162,9 +174,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--duration", type=float, default=0.0, help="stop after S seconds")
     parser.add_argument("--grace", type=float, default=5.0, help="seconds from SIGINT to SIGTERM")
     parser.add_argument("--print", action="store_true", help="print the commands and exit")
+    parser.add_argument("--driver", choices=DRIVERS, default="graph",
+                        help="swap the graph's driver node: sim, mock (no physics), external "
+                             "(a driver you run: wait for its topics) or graph (as written)")
     args = parser.parse_args(list(argv) if argv is not None else None)
     try:
-        graph = load_graph(args.graph)
+        graph = select_driver(load_graph(args.graph), args.driver)
         env = build_env(args.domain_id, args.discovery)
         if args.print:
             with tempfile.TemporaryDirectory() as tmp:

@@ -188,7 +188,7 @@ def select_driver(graph: GraphSpec, driver: str) -> GraphSpec:
         name = {"sim": "haptic_sim", "mock": "mock_driver"}[driver]
         keep = {k: v for k, v in old.parameters.items() if k in ("lockstep", "seed")}
         new = NodeSpec(name=name, package=pkg, executable=exe,
-                       params=common + (share_dir(pkg) / cfg,), parameters=keep,
+                       params=(*common, share_dir(pkg) / cfg), parameters=keep,
                        remappings=dict(old.remappings), role="driver")
     nodes = tuple(new if n is old else n for n in graph.nodes)
     return GraphSpec(path=graph.path, description=f"{graph.description} [driver: {driver}]",

@@ -95,3 +95,38 @@ def test_the_unchanged_nodes_identify_objects_through_the_mock_driver(ros_graph)
         assert all(o <= R.TIMEOUT for o in res.outcomes) and len(res.x) == 4
         assert max(res.probabilities) > 0.5 and math.isclose(sum(res.probabilities), 1,
                                                              abs_tol=1e-4)
+
+
+@pytest.mark.skipif(not (default_models_dir() / "ham_g04.pt").is_file(), reason="no models")
+def test_operator_mode_asks_a_person_to_place_the_object(ros_graph) -> None:
+    """identify_cli --operator (a real robot has no sim/place_object): it asks, the operator
+    places the object (here through the mock's own service) and confirms, it identifies."""
+    import subprocess
+
+    from haptic_bringup.processes import resolve_executable
+    from std_srvs.srv import Trigger
+
+    g = ros_graph
+    g.start("mock_driver", "haptic_drivers", "mock_driver",
+            params=[share_dir("haptic_drivers") / "config/mock_driver.yaml"])
+    for name, pkg, exe, cfg in (
+            ("cartesian_impedance_controller", "haptic_glance_controller",
+             "cartesian_controller_node", "config/cartesian_impedance_controller.yaml"),
+            ("glance_controller", "haptic_glance_controller", "glance_node",
+             "config/glance_controller.yaml"),
+            ("ham_agent", "ham_agent", "ham_agent_node", "config/ham_agent.yaml")):
+        g.start(name, pkg, exe, params=[share_dir(pkg) / cfg])
+    cli = subprocess.Popen([str(resolve_executable("ham_agent", "identify_cli")), "--operator",
+                            "--objects", "house", "--glances", "4"], env=g.env,
+                           stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, text=True)
+    try:
+        confirm = g.client(Trigger, "operator/confirm", timeout=60)
+        place = g.client(PlaceObject, "sim/place_object", timeout=30)
+        assert g.call(place, PlaceObject.Request(object="house", zone="zone_1")).success
+        assert g.call(confirm, Trigger.Request()).success
+        out, _ = cli.communicate(timeout=120)
+    finally:
+        cli.kill()
+    assert cli.returncode == 0, out
+    assert "OPERATOR: place the house in zone_1" in out
+    assert "house: identified as house" in out and "1/1 right" in out

@@ -1,10 +1,11 @@
 """`dataset_collector`: records rows of the cached dataset through the graph.
 
-For each (object, x) row it is given it places the object with sim/place_object (simulation
-only; on a real robot the operator places it) and runs one glance per phi of the grid through
-the execute_glance action, in the paper's order, then writes the row as one part file
-(atomic). Rows whose part file exists are skipped, so a rerun continues where a killed run
-stopped.
+For each (object, x) row it is given it places the object with sim/place_object (simulation;
+on a real robot, or with --operator, it asks the operator: haptic_common.operator) and runs one
+glance per phi of the grid through the execute_glance action, in the paper's order, then
+writes the row as one part file (atomic). Rows whose part file exists are skipped, so a rerun
+continues where a killed run stopped. The driver that recorded it (driver/info) goes into the
+metadata.
 
 Progress goes to stdout as `PROGRESS <glances done>` lines for the `collect_dataset` driver.
 Exit codes: 0 done, 1 the graph failed (service missing, ERROR outcomes), 2 bad arguments.
@@ -21,9 +22,10 @@ from pathlib import Path
 import numpy as np
 import rclpy
 from haptic_common.messages import msg_to_image, to_seconds
+from haptic_common.operator import Operator
 from haptic_common.spinning import ActionRejected, call, run_action
 from haptic_msgs.action import ExecuteGlance
-from haptic_msgs.srv import GetSimInfo, PlaceObject
+from haptic_msgs.srv import GetDriverInfo, GetSimInfo, PlaceObject
 from rclpy.action import ActionClient
 from rclpy.node import Node
 
@@ -40,18 +42,23 @@ class GraphFailure(RuntimeError):
 class Collector:
     """Service clients and the row loop; `call` spins this node until a future completes."""
 
-    def __init__(self, node: Node, timeout: float) -> None:
+    def __init__(self, node: Node, timeout: float, operator: bool = False) -> None:
         self.node, self.timeout = node, timeout
+        self.operator: Operator | None = Operator(node) if operator else None
         self.glance = ActionClient(node, ExecuteGlance, "execute_glance")
         self.place = node.create_client(PlaceObject, "sim/place_object")
         self.info = node.create_client(GetSimInfo, "sim/info")
+        self.driver_info = node.create_client(GetDriverInfo, "driver/info")
         self.placed: tuple[str, str] | None = None
 
     def wait(self, wait_s: float) -> None:
         if not self.glance.wait_for_server(timeout_sec=wait_s):
             raise GraphFailure(f"action 'execute_glance' not available after {wait_s:g} s")
-        if not self.place.wait_for_service(timeout_sec=wait_s):
-            raise GraphFailure(f"service 'sim/place_object' not available after {wait_s:g} s")
+        if self.operator is None and not self.place.wait_for_service(
+                timeout_sec=min(wait_s, 10.0)):
+            self.node.get_logger().warning("no sim/place_object: operator mode (a person "
+                                           "places each object)")
+            self.operator = Operator(self.node)
 
     def call(self, client, request, timeout: float | None = None):
         try:
@@ -60,18 +67,29 @@ class Collector:
             raise GraphFailure(str(exc)) from exc
 
     def sim_info(self) -> dict:
-        if not self.info.wait_for_service(timeout_sec=5.0):
-            return {}
-        res = self.call(self.info, GetSimInfo.Request())
-        return {"description": res.description, "timestep": res.timestep,
-                "lockstep": bool(res.lockstep), "real_time_factor": res.real_time_factor}
+        """What recorded the data: the driver (driver/info) and, in simulation, sim/info."""
+        out: dict = {"operator_placed": self.operator is not None}
+        if self.driver_info.wait_for_service(timeout_sec=5.0):
+            d = self.call(self.driver_info, GetDriverInfo.Request())
+            out.update(driver=d.driver, driver_mode=d.mode, state_rate=d.state_rate)
+        if self.operator is None and self.info.wait_for_service(timeout_sec=5.0):
+            res = self.call(self.info, GetSimInfo.Request())
+            out.update(description=res.description, timestep=res.timestep,
+                       lockstep=bool(res.lockstep), real_time_factor=res.real_time_factor)
+        return out
 
     def place_object(self, obj: str, zone: str) -> None:
         if self.placed == (obj, zone):
             return
-        res = self.call(self.place, PlaceObject.Request(object=obj, zone=zone))
-        if not res.success:
-            raise GraphFailure(f"placing {obj} in {zone} failed: {res.message}")
+        if self.operator is not None:
+            try:
+                self.operator.ask(f"place the {obj} in {zone}")
+            except TimeoutError as exc:
+                raise GraphFailure(str(exc)) from exc
+        else:
+            res = self.call(self.place, PlaceObject.Request(object=obj, zone=zone))
+            if not res.success:
+                raise GraphFailure(f"placing {obj} in {zone} failed: {res.message}")
         self.placed = (obj, zone)
 
     def glance_once(self, zone: str, x: float, phi: float) -> ExecuteGlance.Result:
@@ -130,6 +148,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="rows to record as OBJ:IX,...; default: all of the grid")
     parser.add_argument("--timeout", type=float, default=90.0, help="s per service call")
     parser.add_argument("--wait", type=float, default=60.0, help="s to wait for the services")
+    parser.add_argument("--operator", action="store_true",
+                        help="a person places each object (real robot: no sim/place_object); "
+                             "confirm with Enter or the operator/confirm service")
     args, ros_args = parser.parse_known_args(argv)
     try:
         spec = DatasetSpec.load(args.config)
@@ -144,7 +165,7 @@ def main(argv: list[str] | None = None) -> int:
     rclpy.init(args=ros_args)
     node = Node("dataset_collector")
     try:
-        col = Collector(node, args.timeout)
+        col = Collector(node, args.timeout, operator=args.operator)
         col.wait(args.wait)
         info_path = parts / "sim_info.json"
         if not info_path.exists():

@@ -2,8 +2,11 @@
 
     identify_cli --objects cuboid prism half_cylinder house --glances 4 [--zone zone_1]
 
-Prints the agent's answer, its probability and the glances it chose; exits 1 if a service is
-missing or an identification fails, 0 otherwise (wrong answers are reported, not errors).
+Without the simulator's sim/place_object (a real robot), or with --operator, it asks the
+operator to place each object (Enter at a terminal, else a call of the operator/confirm
+service). Prints the agent's answer, its probability and the glances it
+chose; exits 1 if a service is missing or an identification fails, 0 otherwise (wrong answers
+are reported, not errors).
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ import math
 import sys
 
 import rclpy
+from haptic_common.operator import Operator
 from haptic_common.spinning import ActionRejected, call, run_action
 from haptic_msgs.action import ExecuteGlance, IdentifyObject
 from haptic_msgs.srv import PlaceObject
@@ -31,6 +35,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--zone", default="zone_1")
     parser.add_argument("--glances", type=int, default=0, help="0: the agent's default")
     parser.add_argument("--timeout", type=float, default=300.0, help="s per identification")
+    parser.add_argument("--operator", action="store_true",
+                        help="a person places each object (real robot); default: the "
+                             "simulator's sim/place_object, or the operator if it is absent")
     args, ros_args = parser.parse_known_args(argv)
     # Ctrl-C must leave the context alive: the running goal is cancelled through it.
     rclpy.init(args=ros_args, signal_handler_options=SignalHandlerOptions.NO)
@@ -42,14 +49,18 @@ def main(argv: list[str] | None = None) -> int:
         if not ident.wait_for_server(timeout_sec=30.0):
             print("identify_cli: the identify_object action is not available", file=sys.stderr)
             return 1
-        if not place.wait_for_service(timeout_sec=30.0):
-            print("identify_cli: sim/place_object not available", file=sys.stderr)
-            return 1
+        operator = None
+        if args.operator or not place.wait_for_service(timeout_sec=5.0):
+            print("identify_cli: no sim/place_object: operator mode", flush=True)
+            operator = Operator(node)
         for obj in args.objects:
-            res = call(node, place, PlaceObject.Request(object=obj, zone=args.zone), 30.0)
-            if not res.success:
-                print(f"identify_cli: placing {obj}: {res.message}", file=sys.stderr)
-                return 1
+            if operator is not None:
+                operator.ask(f"place the {obj} in {args.zone}")
+            else:
+                res = call(node, place, PlaceObject.Request(object=obj, zone=args.zone), 30.0)
+                if not res.success:
+                    print(f"identify_cli: placing {obj}: {res.message}", file=sys.stderr)
+                    return 1
             res, _ = run_action(ident, IdentifyObject.Goal(zone=args.zone,
                                                            num_glances=args.glances),
                                 args.timeout, node=node)

@@ -96,7 +96,8 @@ class HapticSimulator:
         """New joint-impedance command (rad, N m/rad, N m s/rad); None keeps current gains.
 
         Raises ValueError with the reason (shape 7, finite, gains within limits) and keeps the
-        previous command. Targets beyond the joint limits are clamped to them.
+        previous command. Targets beyond the joint limits are clamped to them here (the node
+        rejects such commands first: haptic_description.command_guard).
         """
         self.impedance.set_command(q_target, stiffness, damping)
         self._apply_command()

@@ -25,7 +25,8 @@ CONFIG = WorldConfig.load()
 SIM_PARAMS = yaml.safe_load(
     (share_dir("haptic_sim") / "config" / "sim.yaml").read_text())["haptic_sim"]["ros__parameters"]
 STATE_PERIOD = 1.0 / SIM_PARAMS["state_rate"]  # s of sim time per lockstep command
-STEP = 0.5 * CONFIG.robot_config.robot["max_command_step"]  # rad per command, well inside
+MAX_STEP = CONFIG.robot_config.robot["max_command_step"]  # rad: a larger jump is rejected
+STEP = 0.2 * MAX_STEP  # rad per command of the tests' ramps: 4 in a row may be lost
 KIN = Kinematics.from_description()
 
 
@@ -202,7 +203,7 @@ def test_bad_joint_commands_are_refused_and_the_last_one_held(sim):
                 JointImpedanceCommand(position=q[:6].tolist()),
                 JointImpedanceCommand(name=["a"] * 7, position=[0.0] * 7),
                 JointImpedanceCommand(position=q.tolist(), stiffness=[-1.0] * 7),
-                JointImpedanceCommand(position=(q + 2 * STEP * np.eye(7)[1]).tolist()),  # jump
+                JointImpedanceCommand(position=(q + 2 * MAX_STEP * np.eye(7)[1]).tolist()),
                 JointImpedanceCommand(position=np.r_[q[:6], 10.0].tolist())):  # out of range
         sim.cmd.publish(cmd)
     sim.wait_sim(1.0)

@@ -21,11 +21,12 @@ import math
 import sys
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
 import rclpy
-from builtin_interfaces.msg import Duration
+from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from haptic_common.messages import msg_to_image, pose_to_msg, stamp, to_seconds
 from haptic_common.spinning import helper_node, spin_with_helper
@@ -59,9 +60,19 @@ class _Deviation:
     kind: str = "deviation"  # deviation [m] | high_force [N]
 
 
+def _at(history, t) -> object | None:
+    """The message of `history` whose stamp is closest to `t` (None if empty)."""
+    want = to_seconds(t)
+    snapshot = list(history)  # one C-level copy: the io thread keeps appending
+    return min(snapshot, key=lambda m: abs(to_seconds(m.header.stamp) - want), default=None)
+
+
 def _duration(seconds: float) -> Duration:
     ns = max(0, round(seconds * 1e9))
     return Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+HISTORY = 1024  # messages of pose / wrench kept: 8 s at 125 Hz, more than a Go Up
 
 
 class GlanceControllerNode(Node):
@@ -79,10 +90,14 @@ class GlanceControllerNode(Node):
         self._ctrl_msg: ControllerState | None = None
         self._pose: PoseStamped | None = None  # measured tool pose, every control cycle
         self._wrench: WrenchStamped | None = None
+        # The last seconds of both, so the event sample takes the pose and wrench of the
+        # tactile image's own stamp (under load the pose topic can lag the image by 100+ ms).
+        self._poses: deque[PoseStamped] = deque(maxlen=HISTORY)
+        self._wrenches: deque[WrenchStamped] = deque(maxlen=HISTORY)
         self._deviation: _Deviation | None = None
         self._last_rx: float | None = None
         self._now = 0.0
-        self._captured: tuple[Image | None, WrenchStamped | None, PoseStamped | None] | None \
+        self._captured: tuple[Image | None, Time] | None \
             = None
 
         self._lock = threading.Lock()  # machine and latest readings: io thread vs service
@@ -100,13 +115,11 @@ class GlanceControllerNode(Node):
         subs = {
             "tactile": io.create_subscription(Image, "tactile/image", self._on_tactile,
                                               qos_profile_sensor_data),
-            "wrench": io.create_subscription(WrenchStamped, "ft_sensor/wrench",
-                                             lambda m: setattr(self, "_wrench", m),
+            "wrench": io.create_subscription(WrenchStamped, "ft_sensor/wrench", self._on_wrench,
                                              qos_profile_sensor_data),
             "state": io.create_subscription(ControllerState, "controller/state",
                                             self._on_ctrl_state, 10),
-            "pose": io.create_subscription(PoseStamped, "current_pose",
-                                           lambda m: setattr(self, "_pose", m),
+            "pose": io.create_subscription(PoseStamped, "current_pose", self._on_pose,
                                            qos_profile_sensor_data),
             "events": io.create_subscription(ContactEvent, "contact_events", self._on_event, 10),
         }
@@ -123,6 +136,14 @@ class GlanceControllerNode(Node):
                                f"inputs {self._topics}")
 
     # ------------------------------------------------------------------ inputs
+    def _on_wrench(self, msg: WrenchStamped) -> None:
+        self._wrench = msg
+        self._wrenches.append(msg)
+
+    def _on_pose(self, msg: PoseStamped) -> None:
+        self._pose = msg
+        self._poses.append(msg)
+
     def _on_ctrl_state(self, msg: ControllerState) -> None:
         self._ctrl_state, self._ctrl_msg = msg.state, msg
 
@@ -139,6 +160,8 @@ class GlanceControllerNode(Node):
         if t < self._now:  # the driver restarted: its old readings mean nothing now
             with self._lock:
                 self._wrench, self._ctrl_msg, self._pose = None, None, None
+                self._poses.clear()
+                self._wrenches.clear()
                 self._ctrl_state = ControllerState.IDLE
                 if self.machine.busy:
                     self._act(self.machine.abort(self._now, Outcome.ERROR,
@@ -158,10 +181,10 @@ class GlanceControllerNode(Node):
                                           None if tp is None else (tp.x, tp.y, tp.z))
             self._deviation = None
             if action.capture:
-                self._captured = (msg, self._wrench, self._pose)
+                self._captured = (msg, msg.header.stamp)
             elif any(tr.state == Phase.GO_UP for tr in action.transitions):
                 # a failed Go Down (force, deviation, ...): the pose and wrench of the stop
-                self._captured = (None, self._wrench, self._pose)
+                self._captured = (None, msg.header.stamp)
             self._act(action)
 
     def _on_watchdog(self) -> None:
@@ -319,7 +342,7 @@ class GlanceControllerNode(Node):
         res.go_up_duration = _duration(r.go_up_duration)
         res.wall_time = wall
         if self._captured is not None:
-            image, wrench, pose = self._captured
+            image, wrench, pose = self._event_sample()
             if r.outcome == Outcome.SUCCESS and image is not None:
                 res.pressure = image
             if wrench is not None:
@@ -335,13 +358,19 @@ class GlanceControllerNode(Node):
             self._publish_event(ContactEvent.TACTILE, r.event_tactile_max,
                                 self.machine.params.pressure_threshold)
 
+    def _event_sample(self) -> tuple[Image | None, WrenchStamped | None, PoseStamped | None]:
+        """The event's image and the wrench and pose stamped closest to it (by the end of the
+        glance the controller's pose of that cycle has long arrived)."""
+        image, t = self._captured
+        return image, _at(self._wrenches, t), _at(self._poses, t)
+
     def _publish_event(self, kind: int, value: float, threshold: float) -> None:
         msg = ContactEvent(type=kind, source=self.get_name(), value=float(value),
                            threshold=float(threshold))
         msg.header.stamp = self._stamp(self._now)
         msg.header.frame_id = self.world_frame
         if self._captured is not None:
-            _, wrench, pose = self._captured
+            _, wrench, pose = self._event_sample()
             if wrench is not None:
                 msg.wrench = wrench.wrench
             if pose is not None:

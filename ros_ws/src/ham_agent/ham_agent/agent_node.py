@@ -79,11 +79,16 @@ class AgentNode(Node):
         if not self.glance.wait_for_server(timeout_sec=5.0):
             raise GlanceFailed("the execute_glance action is not available: is the glance "
                                "controller up?")
-        try:
-            res, _ = run_action(self.glance, ExecuteGlance.Goal(zone=zone, x=x, phi=phi),
-                                self.glance_timeout)
-        except (TimeoutError, ActionRejected) as exc:
-            raise GlanceFailed(str(exc)) from exc
+        deadline = time.monotonic() + self.glance_timeout
+        while True:
+            try:
+                res, _ = run_action(self.glance, ExecuteGlance.Goal(zone=zone, x=x, phi=phi),
+                                    max(1.0, deadline - time.monotonic()))
+            except (TimeoutError, ActionRejected) as exc:
+                raise GlanceFailed(str(exc)) from exc
+            if res.outcome != R.BUSY or time.monotonic() > deadline:
+                break
+            time.sleep(0.5)  # another client's glance (or one whose answer was lost) runs
         if res.outcome in (R.INVALID, R.BUSY, R.ERROR, R.CANCELED):
             raise GlanceFailed(f"glance x={x:+.2f} phi={phi:+.3f} failed: {res.message}")
         return res

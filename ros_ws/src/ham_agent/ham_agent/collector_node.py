@@ -33,6 +33,7 @@ from .dataset import DatasetError, DatasetSpec, Row, part_path, save_row
 
 R = ExecuteGlance.Result
 RETRIES = 2  # per glance, for outcomes that say nothing about the object (ERROR, BUSY)
+BUSY_WAIT_S = 15.0  # s: a BUSY glance controller may still run a glance (longest ~8 s)
 
 
 class GraphFailure(RuntimeError):
@@ -94,7 +95,9 @@ class Collector:
 
     def glance_once(self, zone: str, x: float, phi: float) -> ExecuteGlance.Result:
         last = None
-        for _ in range(RETRIES + 1):
+        busy_until = time.monotonic() + BUSY_WAIT_S
+        tries = 0
+        while tries <= RETRIES:
             try:
                 res, _ = run_action(self.glance, ExecuteGlance.Goal(zone=zone, x=x, phi=phi),
                                     self.timeout, node=self.node)
@@ -106,6 +109,8 @@ class Collector:
             if res.outcome not in (R.ERROR, R.BUSY):
                 return res
             last = res
+            if res.outcome != R.BUSY or time.monotonic() > busy_until:
+                tries += 1  # BUSY: an earlier glance still runs; wait it out, uncounted
             time.sleep(0.5)
         raise GraphFailure(f"glance x={x:+.3f} phi={phi:+.3f} failed {RETRIES + 1} times: "
                            f"{last.message}")

@@ -1,7 +1,8 @@
 """Launch any haptic-glance graph file with apt ROS 2 (`ros2 launch haptic_bringup graph.launch.py
-graph:=demo`). It reads the same graphs/*.yaml as `haptic_launch`, so the two cannot drift."""
+graph:=demo driver:=mock`). It reads the same graphs/*.yaml as `haptic_launch`, so the two
+cannot drift; `driver` is haptic_launch's --driver (graph, sim, mock, external)."""
 
-from haptic_bringup.graph_spec import load_graph
+from haptic_bringup.graph_spec import load_graph, select_driver
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler
 from launch.event_handlers import OnProcessExit
@@ -11,7 +12,8 @@ from launch_ros.actions import Node
 
 
 def _nodes(context):
-    graph = load_graph(LaunchConfiguration("graph").perform(context))
+    graph = select_driver(load_graph(LaunchConfiguration("graph").perform(context)),
+                          LaunchConfiguration("driver").perform(context))
     actions = []
     for spec in graph.nodes:
         if spec.cmd:
@@ -29,12 +31,14 @@ def _nodes(context):
             emulate_tty=True,
         )
         actions.append(node)
-        # fail: the whole graph goes down when it exits; shutdown: same, by design.
-        actions.append(
-            RegisterEventHandler(
-                OnProcessExit(target_action=node, on_exit=[EmitEvent(event=Shutdown())])
-            )
-        )
+        # fail: the whole graph goes down when it exits; shutdown: same, by design; done: only
+        # when it fails (a clean exit is its job done).
+        def on_exit(event, _context, done=spec.on_exit == "done"):
+            if done and event.returncode == 0:
+                return None
+            return [EmitEvent(event=Shutdown())]
+
+        actions.append(RegisterEventHandler(OnProcessExit(target_action=node, on_exit=on_exit)))
     return actions
 
 
@@ -42,6 +46,8 @@ def generate_launch_description() -> LaunchDescription:
     return LaunchDescription(
         [
             DeclareLaunchArgument("graph", default_value="demo", description="graph name or path"),
+            DeclareLaunchArgument("driver", default_value="graph",
+                                  description="graph | sim | mock | external"),
             OpaqueFunction(function=_nodes),
         ]
     )

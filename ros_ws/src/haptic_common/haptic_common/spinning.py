@@ -32,6 +32,7 @@ from rclpy.task import Future
 
 REMAP_FLAGS = ("-r", "--remap")
 CANCEL_WAIT_S = 15.0  # s: a cancelled glance still goes back up
+ACCEPT_TIMEOUT_S = 5.0  # s: goal acceptance takes ~5 ms; longer means the answer was lost
 
 
 def node_remaps(node_name: str, argv: Sequence[str]) -> list[str]:
@@ -132,11 +133,16 @@ class ActionRejected(RuntimeError):
 
 def run_action(client: ActionClient, goal, timeout: float,
                feedback: Callable[[Any], None] | None = None,
-               node: Node | None = None) -> tuple[Any, int]:
+               node: Node | None = None, accept_timeout: float = ACCEPT_TIMEOUT_S
+               ) -> tuple[Any, int]:
     """Send `goal` and wait for its result: (result, GoalStatus code).
 
     With `node`, spins it here (a script); without, another thread spins the client's node.
     On timeout the goal is cancelled and TimeoutError raised; ActionRejected if rejected.
+    An acceptance that does not come within `accept_timeout` is asked for again with a new goal
+    (DDS discovery can drop the answer to a client the server has not matched yet: seen once in
+    ~10 runs, right after start-up; the server may then still run the first goal, and answer
+    the second BUSY).
     Ctrl-C (KeyboardInterrupt) cancels the goal and waits up to CANCEL_WAIT_S for it to end
     (a glance goes back up first) before it propagates.
     """
@@ -149,8 +155,16 @@ def run_action(client: ActionClient, goal, timeout: float,
 
     deadline = time.monotonic() + timeout
     cb = (lambda msg: feedback(msg.feedback)) if feedback is not None else None
-    handle = wait(client.send_goal_async(goal, feedback_callback=cb), timeout,
-                  f"'{name}' did not accept the goal")
+    while True:
+        left = deadline - time.monotonic()
+        try:
+            handle = wait(client.send_goal_async(goal, feedback_callback=cb),
+                          min(accept_timeout, max(left, 0.0)),
+                          f"'{name}' did not accept the goal")
+            break
+        except TimeoutError:
+            if time.monotonic() + 0.1 >= deadline:
+                raise TimeoutError(f"'{name}' did not accept the goal in {timeout:g} s") from None
     if not handle.accepted:
         raise ActionRejected(f"'{name}' rejected the goal")
     result = handle.get_result_async()

@@ -52,5 +52,5 @@ def test_a_rejection_and_a_dead_server_are_clear_errors() -> None:
         run_action(FakeClient(accept=False), "goal", timeout=5.0, accept_timeout=0.2)
     silent = FakeClient()
     silent.send_goal_async = lambda goal, feedback_callback=None: Future()
-    with pytest.raises(TimeoutError, match="did not accept the goal in 0.5 s"):
+    with pytest.raises(TimeoutError, match=r"did not accept the goal in 0\.5 s"):
         run_action(silent, "goal", timeout=0.5, accept_timeout=0.2)

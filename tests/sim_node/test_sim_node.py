@@ -56,6 +56,13 @@ class SimPeer:
         self.reset_client = ros_graph.client(ResetSim, "sim/reset")
         ros_graph.spin_until(lambda: len(self.latest) == 3 and self.cmd.get_subscription_count(),
                              20, "sim topics")
+        # Hold the measured pose until the sim has taken a command: the first messages after
+        # discovery can be lost, and a ramp missing its start would be a rejected jump.
+        hold = JointImpedanceCommand(name=CONFIG.joint_names(), position=self.q().tolist())
+        end = time.monotonic() + 0.5
+        while time.monotonic() < end:
+            self.cmd.publish(hold)
+            ros_graph.executor.spin_once(timeout_sec=0.01)
 
     def now(self) -> float:
         return to_seconds(self.latest["joint_states"].header.stamp)

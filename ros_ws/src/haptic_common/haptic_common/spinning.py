@@ -65,6 +65,29 @@ def helper_node(node: Node, suffix: str, argv: Sequence[str] | None = None) -> N
                 use_global_arguments=True)
 
 
+def run_node(make_node: Callable[[], Node], name: str, args: list[str] | None = None,
+             errors: tuple[type[BaseException], ...] = (ValueError,)) -> int:
+    """The `main` of a single-threaded node: init, build (a bad parameter: print it, exit 2),
+    spin until Ctrl-C or shutdown, clean up; 0 on a clean stop."""
+    from rclpy.exceptions import ParameterException
+
+    rclpy.init(args=args)
+    try:
+        node = make_node()
+    except (*errors, ParameterException) as exc:
+        print(f"{name}: error: {exc}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
 def spin(executor) -> None:
     """Spin until shutdown; Ctrl-C and a shutdown racing the spin end it quietly."""
     try:

@@ -42,6 +42,14 @@ class CommandGuard:
         return cls(robot.joints, kin.lower, kin.upper, imp.max_stiffness, imp.max_damping,
                    float(robot.robot["max_command_step"]))
 
+    def describe(self, info) -> None:
+        """Fill the limit fields of a haptic_msgs/GetDriverInfo response (any object with them)."""
+        info.joint_names = list(self.joints)
+        info.joint_lower, info.joint_upper = self.lower.tolist(), self.upper.tolist()
+        info.max_stiffness = self.max_stiffness.tolist()
+        info.max_damping = self.max_damping.tolist()
+        info.max_command_step = self.max_step
+
     def reset(self) -> None:
         """Forget the last target (after a restart or a stale-command hold)."""
         self.last = None

@@ -13,11 +13,9 @@ from __future__ import annotations
 
 import sys
 
-import rclpy
 from geometry_msgs.msg import WrenchStamped
 from haptic_common.messages import to_seconds, wrench_to_msg
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
+from haptic_common.spinning import run_node
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from std_srvs.srv import Trigger
@@ -85,21 +83,7 @@ class FtAdapterNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    try:
-        node = FtAdapterNode()
-    except (ValueError, ParameterException) as exc:  # a bad parameter: say which, exit 2
-        print(f"ft_adapter: error: {exc}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(FtAdapterNode, "ft_adapter", args)
 
 
 if __name__ == "__main__":

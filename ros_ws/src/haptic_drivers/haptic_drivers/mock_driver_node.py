@@ -14,11 +14,11 @@ import math
 import sys
 import time
 
-import rclpy
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from ham_agent.dataset import DatasetError, load_dataset
 from ham_agent.paths import default_dataset_path
 from haptic_common.messages import image_to_msg, pose_to_msg, stamp
+from haptic_common.spinning import run_node
 from haptic_common.zones import ZoneConfig
 from haptic_description.command_guard import CommandGuard
 from haptic_description.kinematics import Kinematics
@@ -27,7 +27,6 @@ from haptic_msgs.msg import JointImpedanceCommand
 from haptic_msgs.srv import GetDriverInfo, GetSimInfo, PlaceObject
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
@@ -167,33 +166,16 @@ class MockDriverNode(Node):
         return res
 
     def _on_driver_info(self, _req, res: GetDriverInfo.Response):
-        g = self.guard
         res.driver, res.mode = self.get_name(), "mock"
-        res.joint_names = list(g.joints)
-        res.joint_lower, res.joint_upper = g.lower.tolist(), g.upper.tolist()
-        res.max_stiffness, res.max_damping = g.max_stiffness.tolist(), g.max_damping.tolist()
-        res.max_command_step, res.command_timeout = g.max_step, self.command_timeout
+        self.guard.describe(res)
+        res.command_timeout = self.command_timeout
         res.state_rate = res.tactile_rate = self.rate
         res.lockstep, res.rejected_commands = self.lockstep, self.rejected
         return res
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    try:
-        node = MockDriverNode()
-    except (ValueError, DatasetError, OSError) as exc:
-        print(f"mock_driver: error: {exc}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(MockDriverNode, "mock_driver", args, errors=(ValueError, DatasetError, OSError))
 
 
 if __name__ == "__main__":

@@ -12,10 +12,8 @@ from __future__ import annotations
 import sys
 
 import numpy as np
-import rclpy
 from haptic_common.messages import image_to_msg
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
+from haptic_common.spinning import run_node
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Image
@@ -75,21 +73,7 @@ class MyrmexAdapterNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    try:
-        node = MyrmexAdapterNode()
-    except (ValueError, ParameterException) as exc:  # a bad parameter: say which, exit 2
-        print(f"myrmex_adapter: error: {exc}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(MyrmexAdapterNode, "myrmex_adapter", args)
 
 
 if __name__ == "__main__":

@@ -167,12 +167,9 @@ class SimNode(Node):
         return self._submit(info, wait=True)
 
     def _on_driver_info(self, _req, res: GetDriverInfo.Response) -> GetDriverInfo.Response:
-        g = self.guard
         res.driver, res.mode = self.get_name(), "sim"
-        res.joint_names = list(g.joints)
-        res.joint_lower, res.joint_upper = g.lower.tolist(), g.upper.tolist()
-        res.max_stiffness, res.max_damping = g.max_stiffness.tolist(), g.max_damping.tolist()
-        res.max_command_step, res.command_timeout = g.max_step, self.command_timeout
+        self.guard.describe(res)
+        res.command_timeout = self.command_timeout
         res.state_rate, res.tactile_rate = self._rates
         res.lockstep, res.rejected_commands = self.lockstep, self.rejected_commands
         return res

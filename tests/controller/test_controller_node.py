@@ -55,8 +55,9 @@ def test_a_silent_driver_puts_the_controller_in_error_within_state_timeout(ros_g
     p, q = goal.pose.pose.position, goal.pose.pose.orientation
     p.x, p.y, p.z = float(pos[0]), float(pos[1]), float(pos[2]) - 0.05
     q.w, q.x, q.y, q.z = (float(v) for v in quat)
-    target.publish(goal)
-    drive(lambda: states[-1].state == ControllerState.MOVING and commands, 10, "MOVING")
+    # (re-sent until taken: the first messages after discovery can be lost)
+    drive(lambda: (states[-1].state == ControllerState.MOVING and commands)
+          or target.publish(goal), 10, "MOVING")
     silent = time.monotonic()  # the driver stops here
     g.spin_until(lambda: states[-1].state == ControllerState.ERROR, 5, "ERROR")
     took = time.monotonic() - silent

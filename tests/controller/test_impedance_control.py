@@ -262,3 +262,19 @@ def test_check_state_age_trips_between_cycles(sim: HapticSimulator,
     assert ctrl.check_state_age(t_last + 0.5 * timeout) and ctrl.state == State.MOVING
     assert not ctrl.check_state_age(t_last + timeout + 1e-3)
     assert ctrl.state == State.ERROR and "stale" in ctrl.message
+
+
+def test_command_guard_refuses_and_times_out() -> None:
+    from haptic_description.command_guard import CommandGuard
+
+    g = CommandGuard(["a", "b"], [-1.0, -1.0], [1.0, 1.0], [10.0, 10.0], [1.0, 1.0],
+                     max_step=0.1, timeout=0.5)
+    assert g.check(["b", "a"], [0.05, 0.0], measured=[0.0, 0.0], now=0.0).q.tolist() == \
+        [0.0, 0.05]  # names in any order
+    for bad in ([0.0, 0.2], [0.0, math.nan], [0.0, 1.5], [0.0]):  # jump, NaN, range, size
+        with pytest.raises(ValueError):
+            g.check([], bad, now=0.1)
+    assert g.last.tolist() == [0.0, 0.05]  # unchanged by the refusals
+    assert not g.stale(0.4) and g.stale(0.6) and not g.stale(0.7)  # once, then forgotten
+    assert g.last is None
+    g.check([], [0.09, 0.0], measured=[0.0, 0.0], now=1.0)  # checked against measured again

@@ -72,9 +72,8 @@ def test_bad_placements_are_refused(mock) -> None:
         robot.place("teapot", robot.zone)
 
 
-@pytest.mark.skipif(not (default_models_dir() / "ham_g02.pt").is_file(), reason="no models")
-def test_the_unchanged_nodes_identify_objects_through_the_mock_driver(ros_graph) -> None:
-    g = ros_graph
+def start_stack(g) -> None:
+    """The mock driver under the unchanged controllers, glance controller and agent."""
     g.start("mock_driver", "haptic_drivers", "mock_driver",
             params=[share_dir("haptic_drivers") / "config/mock_driver.yaml"])
     for name, pkg, exe, cfg in (
@@ -84,6 +83,12 @@ def test_the_unchanged_nodes_identify_objects_through_the_mock_driver(ros_graph)
              "config/glance_controller.yaml"),
             ("ham_agent", "ham_agent", "ham_agent_node", "config/ham_agent.yaml")):
         g.start(name, pkg, exe, params=[share_dir(pkg) / cfg])
+
+
+@pytest.mark.skipif(not (default_models_dir() / "ham_g02.pt").is_file(), reason="no models")
+def test_the_unchanged_nodes_identify_objects_through_the_mock_driver(ros_graph) -> None:
+    g = ros_graph
+    start_stack(g)
     place = g.client(PlaceObject, "sim/place_object", timeout=30)
     ident = g.action_client(IdentifyObject, "identify_object", timeout=30)
     for obj in ("cuboid", "house"):
@@ -107,15 +112,7 @@ def test_operator_mode_asks_a_person_to_place_the_object(ros_graph) -> None:
     from std_srvs.srv import Trigger
 
     g = ros_graph
-    g.start("mock_driver", "haptic_drivers", "mock_driver",
-            params=[share_dir("haptic_drivers") / "config/mock_driver.yaml"])
-    for name, pkg, exe, cfg in (
-            ("cartesian_impedance_controller", "haptic_glance_controller",
-             "cartesian_controller_node", "config/cartesian_impedance_controller.yaml"),
-            ("glance_controller", "haptic_glance_controller", "glance_node",
-             "config/glance_controller.yaml"),
-            ("ham_agent", "ham_agent", "ham_agent_node", "config/ham_agent.yaml")):
-        g.start(name, pkg, exe, params=[share_dir(pkg) / cfg])
+    start_stack(g)
     cli = subprocess.Popen([str(resolve_executable("ham_agent", "identify_cli")), "--operator",
                             "--objects", "house", "--glances", "4"], env=g.env,
                            stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, text=True)

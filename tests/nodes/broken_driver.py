@@ -7,9 +7,8 @@ C6: refuse, never clamp), and stamps its wrench with a frame the contract does n
 import sys
 
 import numpy as np
-import rclpy
+from haptic_common.spinning import run_node
 from haptic_drivers.mock_driver_node import MockDriverNode
-from rclpy.executors import ExternalShutdownException
 
 
 class BrokenDriver(MockDriverNode):
@@ -24,14 +23,7 @@ class BrokenDriver(MockDriverNode):
 
 
 def main() -> int:
-    rclpy.init()
-    try:
-        rclpy.spin(BrokenDriver())
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        rclpy.try_shutdown()
-    return 0
+    return run_node(BrokenDriver, "broken_driver")
 
 
 if __name__ == "__main__":

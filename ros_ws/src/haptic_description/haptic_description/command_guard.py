@@ -7,10 +7,13 @@ order), its position has one finite value per joint inside the joint range, it m
 further than ``max_step`` from the last accepted target (the first: from the measured position),
 its stiffness/damping (if given) are finite, >= 0 and within the robot's maxima, and it asks for
 no feed-forward torque. Anything else raises ValueError and leaves the guard unchanged.
+``stale(now)`` says when the accepted stream stopped for ``timeout`` s: the driver then holds
+its measured position, and the next command is checked against that position again.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -27,20 +30,22 @@ class Accepted:
 class CommandGuard:
     def __init__(self, joints: Sequence[str], lower: Sequence[float], upper: Sequence[float],
                  max_stiffness: Sequence[float], max_damping: Sequence[float],
-                 max_step: float) -> None:
+                 max_step: float, timeout: float = math.inf) -> None:
         self.joints = tuple(joints)
         self.lower, self.upper = np.asarray(lower, float), np.asarray(upper, float)
         self.max_stiffness = np.asarray(max_stiffness, float)
         self.max_damping = np.asarray(max_damping, float)
         self.max_step = float(max_step)
+        self.timeout = float(timeout)
         self.last: np.ndarray | None = None  # last accepted target
+        self._accepted_at: float | None = None  # `now` of the last accepted command
 
     @classmethod
     def for_robot(cls, kin, robot) -> CommandGuard:
         """The guard of a robot (RobotConfig) with the joint ranges of its MJCF (Kinematics)."""
         imp = robot.impedance
         return cls(robot.joints, kin.lower, kin.upper, imp.max_stiffness, imp.max_damping,
-                   float(robot.robot["max_command_step"]))
+                   float(robot.robot["max_command_step"]), float(robot.robot["command_timeout"]))
 
     def describe(self, info) -> None:
         """Fill the limit fields of a haptic_msgs/GetDriverInfo response (any object with them)."""
@@ -53,10 +58,20 @@ class CommandGuard:
     def reset(self) -> None:
         """Forget the last target (after a restart or a stale-command hold)."""
         self.last = None
+        self._accepted_at = None
+
+    def stale(self, now: float) -> bool:
+        """True once when no command was accepted for ``timeout`` s before ``now`` (same clock
+        as the ``now`` given to check); the guard then forgets the last target."""
+        if self._accepted_at is None or now - self._accepted_at <= self.timeout:
+            return False
+        self.reset()
+        return True
 
     def check(self, names: Sequence[str], position: Sequence[float],
               stiffness: Sequence[float] = (), damping: Sequence[float] = (),
-              torque: Sequence[float] = (), measured: Sequence[float] | None = None) -> Accepted:
+              torque: Sequence[float] = (), measured: Sequence[float] | None = None,
+              now: float | None = None) -> Accepted:
         n = len(self.joints)
         names = list(names)
         if names and sorted(names) != sorted(self.joints):
@@ -97,4 +112,5 @@ class CommandGuard:
         if len(torque) and np.any(np.asarray(torque, dtype=float) != 0.0):
             raise ValueError("feed-forward torque is not supported")
         self.last = q.copy()
+        self._accepted_at = now
         return Accepted(q, k, d)

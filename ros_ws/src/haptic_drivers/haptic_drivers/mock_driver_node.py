@@ -49,7 +49,7 @@ class MockDriverNode(Node):
         robot = default_robot()
         self.kin = Kinematics.from_description()
         self.guard = CommandGuard.for_robot(self.kin, robot)
-        self.command_timeout = float(robot.robot["command_timeout"])
+        self.command_timeout = self.guard.timeout
         path = p["dataset_file"] or default_dataset_path()
         self.dataset_path = str(path)
         ds = load_dataset(path)
@@ -64,7 +64,6 @@ class MockDriverNode(Node):
         self.lockstep = bool(p["lockstep"])
         self.frames = {k: str(p[k]) for k in ("world_frame", "ft_frame", "tactile_frame")}
         self.rejected = 0
-        self._last_cmd_wall: float | None = None
         self._last_pub_wall = 0.0
 
         qos = qos_profile_sensor_data
@@ -92,23 +91,19 @@ class MockDriverNode(Node):
     def _on_command(self, msg: JointImpedanceCommand) -> None:
         try:
             ok = self.guard.check(msg.name, msg.position, msg.stiffness, msg.damping, msg.torque,
-                                  measured=self.robot.q)
+                                  measured=self.robot.q, now=time.monotonic())
         except ValueError as exc:
             self.rejected += 1
             self.get_logger().error(f"rejected joint command (holding the last one): {exc}",
                                     throttle_duration_sec=1.0)
             return
         self.robot.set_command(ok.q)
-        self._last_cmd_wall = time.monotonic()
         if self.lockstep:
             self._advance()
 
     def _tick(self) -> None:
-        t = self._last_cmd_wall
-        if t is not None and time.monotonic() - t > self.command_timeout:
+        if self.guard.stale(time.monotonic()):
             self.robot.set_command(self.robot.q)  # stale commands: hold the measured position
-            self.guard.reset()
-            self._last_cmd_wall = None
             self.get_logger().warning(f"no joint command for {self.command_timeout:g} s: "
                                       "holding the measured position")
         self._advance()

@@ -69,8 +69,7 @@ class SimNode(Node):
         self.rejected_commands = 0
         robot = self.sim.config.robot_config
         self.guard = CommandGuard.for_robot(Kinematics(self.sim.model), robot)
-        self.command_timeout = float(robot.robot["command_timeout"])
-        self._last_command_time: float | None = None  # wall time of the last accepted command
+        self.command_timeout = self.guard.timeout
 
         self._actions: queue.SimpleQueue[tuple[Callable[[], Any], Future | None]] = (
             queue.SimpleQueue()
@@ -124,7 +123,6 @@ class SimNode(Node):
                     self.sim.place_object(None, zone)
             self.sim.reset()
             self.guard.reset()
-            self._last_command_time = None
             return "reset to home" + (", objects cleared" if req.clear_objects else "")
 
         return self._answer(reset, res)
@@ -180,25 +178,21 @@ class SimNode(Node):
         clamped) and the last one held."""
         try:
             ok = self.guard.check(msg.name, msg.position, msg.stiffness, msg.damping, msg.torque,
-                                  measured=self.sim.joint_state()[0])
+                                  measured=self.sim.joint_state()[0], now=time.monotonic())
         except ValueError as exc:
             self.rejected_commands += 1
             self.get_logger().error(f"rejected joint command (holding the last one): {exc}",
                                     throttle_duration_sec=1.0)
             return False
         self.sim.set_command(ok.q, ok.stiffness, ok.damping)
-        self._last_command_time = time.monotonic()
         return True
 
     def _hold_if_stale(self) -> None:
         """No command for command_timeout s (wall: the commands come from a wall-clocked
         stream, and a sim running faster than real time must not call them stale): hold the
         measured position. Lockstep never gets here (it waits for commands)."""
-        t = self._last_command_time
-        if t is not None and time.monotonic() - t > self.command_timeout:
+        if self.guard.stale(time.monotonic()):
             self.sim.set_command(self.sim.joint_state()[0])
-            self.guard.reset()
-            self._last_command_time = None
             self.get_logger().warning(f"no joint command for {self.command_timeout:g} s: "
                                       "holding the measured position")
 

@@ -24,7 +24,8 @@ ENV PATH=/opt/venv/bin:$PATH
 WORKDIR /ws
 COPY ros_ws/src ./src
 RUN source /opt/ros/jazzy/setup.bash \
-    && colcon build --cmake-args -DPython3_EXECUTABLE=/opt/venv/bin/python -DBUILD_TESTING=OFF
+    && colcon build --packages-skip tf2_msgs \
+       --cmake-args -DPython3_EXECUTABLE=/opt/venv/bin/python -DBUILD_TESTING=OFF
 
 COPY docker/entrypoint.sh /entrypoint.sh
 ENTRYPOINT ["/entrypoint.sh"]

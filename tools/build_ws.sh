@@ -14,7 +14,7 @@ np_include="$(python -c 'import numpy; print(numpy.get_include())')"
 cd "$root/ros_ws"
 echo "==> colcon build (ros_ws)"
 start=$SECONDS
-colcon build --symlink-install --event-handlers console_direct- \
+colcon build --symlink-install --event-handlers console_direct- "$@" \
   --cmake-args \
     "-DPython3_EXECUTABLE=$python" \
     "-DCMAKE_PROJECT_INCLUDE=$root/tools/cmake/ros_wheels_include_fix.cmake" \

@@ -1,0 +1,31 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "haptic_bag"
+DATA_DIRS = ["config"]
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+    ]
+    + [(f"share/{PACKAGE}/{d}", glob(f"{d}/*.*")) for d in DATA_DIRS],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="haptic-glance developers",
+    maintainer_email="dev@haptic-glance.org",
+    description="Record the graph to rosbag2 (MCAP) bags, play them back, inspect and export",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            "bag_record = haptic_bag.record_node:main",
+            "bag_play = haptic_bag.play_node:main",
+            "bag_info = haptic_bag.info:main",
+            "bag_export = haptic_bag.export:main",
+        ],
+    },
+)

@@ -1,0 +1,1 @@
+"""Viewer support for haptic-glance: TF, robot description, tactile views, live bridge."""

@@ -10,6 +10,7 @@ hash. The store is `rosbags`' ROS 2 Jazzy typestore plus the workspace's own int
 
 from __future__ import annotations
 
+import importlib
 import json
 from collections.abc import Iterable
 from functools import lru_cache
@@ -97,6 +98,28 @@ def _definition_store() -> Typestore:
 
 
 @lru_cache(maxsize=1)
+def _action_type_names() -> frozenset[str]:
+    return frozenset(k for k in typestore().fielddefs if "/action/" in k)
+
+
+def _unalias(text: str) -> str:
+    """Give the aliased action types their real names again (`pkg/action/Name`, in field
+    lines and `MSG:` headers), so readers that recompute the hash from the text agree."""
+    lines = []
+    for line in text.splitlines(keepends=True):
+        head, sep, rest = line.partition(" ")
+        base = head.split("[")[0]
+        prefix = "MSG: " if head == "MSG:" else ""
+        candidate = rest.strip() if prefix else base
+        pkg, _, name = candidate.partition("/")
+        full = f"{pkg}/action/{name}"
+        if "/" not in name and full in _action_type_names():
+            line = (f"MSG: {full}\n" if prefix else line.replace(base, full, 1))
+        lines.append(line)
+    return "".join(lines)
+
+
+@lru_cache(maxsize=1)
 def typestore() -> Typestore:
     """rosbags' Jazzy store extended with the installed workspace interfaces (cached)."""
     store = get_typestore(Stores.ROS2_JAZZY)
@@ -117,10 +140,25 @@ def message_definition(msgtype: str) -> tuple[str, str]:
         raise UnknownType(
             f"unknown message type {msgtype!r}: not in ROS 2 Jazzy's standard interfaces nor in "
             f"the workspace packages {', '.join(WORKSPACE_INTERFACES)}")
-    defs = _definition_store()
-    name = _action_alias(msgtype) if "/action/" in msgtype else msgtype
-    text, _ = defs.generate_msgdef(name, ros_version=2)
-    return text, store.hash_rihs01(msgtype)
+    if "/action/" not in msgtype:
+        text, _ = store.generate_msgdef(msgtype, ros_version=2)
+        return text, store.hash_rihs01(msgtype)
+    text, _ = _definition_store().generate_msgdef(_action_alias(msgtype), ros_version=2)
+    return _unalias(text), store.hash_rihs01(msgtype)
+
+
+def message_class(msgtype: str) -> type:
+    """The generated Python class of `msgtype` (`pkg/msg/Name`, or an action's topic type
+    `pkg/action/Name_FeedbackMessage`); rclpy needs it for type support even for raw bytes."""
+    try:
+        pkg, kind, name = msgtype.split("/")
+        module = importlib.import_module(f"{pkg}.{kind}")
+        if kind == "action" and "_" in name:
+            action, _, part = name.rpartition("_")
+            return getattr(getattr(module, action).Impl, part)
+        return getattr(module, name)
+    except (ValueError, ImportError, AttributeError) as exc:
+        raise UnknownType(f"no Python message class for {msgtype!r}: {exc}") from None
 
 
 def generated_hashes(pkg: str) -> dict[str, str]:

@@ -20,4 +20,5 @@ setup(
     maintainer_email="dev@haptic-glance.org",
     description="The robot description of haptic-glance: MJCF, robot YAML, kinematics",
     license="Apache-2.0",
+    entry_points={"console_scripts": ["haptic_urdf = haptic_description.urdf:main"]},
 )

@@ -17,6 +17,8 @@
   <exec_depend>haptic_glance_controller</exec_depend>
   <exec_depend>ham_agent</exec_depend>
   <exec_depend>haptic_drivers</exec_depend>
+  <exec_depend>haptic_bag</exec_depend>
+  <exec_depend>haptic_viz</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>

@@ -9,7 +9,8 @@ picked up as they appear (discovery every `--discovery-period` s). Subscriptions
 sensor streams and latched (transient-local) topics are both heard; the publishers' offered
 QoS, the message definitions and type hashes go into the bag. SIGINT / SIGTERM close the bag
 completely; after SIGKILL every closed segment stays readable (see bag_writer).
-The receive time (system clock, ns) is each message's bag timestamp, as in rosbag2.
+The receive time on the system clock (ns since the epoch) is each message's bag timestamp, as
+in rosbag2 without use_sim_time; the sim's time is in the messages' headers and on /clock.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from collections.abc import Sequence
 import rclpy
 from haptic_common.interfaces import UnknownType, message_class
 from haptic_common.qos import adapted_qos, to_bag_qos
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
@@ -39,6 +41,7 @@ class RecordNode(Node):
                  duration_s: float = 0.0) -> None:
         super().__init__("bag_recorder")
         self.recorder = recorder
+        self.clock = Clock(clock_type=ClockType.SYSTEM_TIME)  # bag time: wall, never /clock
         self.subs = {}
         self._stop_at = time.monotonic() + duration_s if duration_s > 0 else None
         self.create_timer(discovery_period, self.discover)
@@ -67,14 +70,14 @@ class RecordNode(Node):
 
     def _writer_for(self, topic: str):
         write = self.recorder.writer.write
-        clock = self.get_clock()
+        clock = self.clock
 
         def on_message(data: bytes) -> None:
             write(topic, clock.now().nanoseconds, data)
         return on_message
 
     def _tick(self) -> None:
-        self.recorder.writer.rotate_if_due(self.get_clock().now().nanoseconds)
+        self.recorder.writer.rotate_if_due(self.clock.now().nanoseconds)
         if self._stop_at is not None and time.monotonic() >= self._stop_at:
             raise SystemExit(0)
 

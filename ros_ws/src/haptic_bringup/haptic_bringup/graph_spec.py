@@ -16,7 +16,8 @@ the apt-ROS launch files (`launch/*.launch.py`) both read it, so they cannot dri
                                     # shutdown: its clean exit ends the whole graph with 0;
                                     # done: a clean exit is its job done, others fail
         role: driver                # the robot driver: `haptic_launch --driver sim|mock|
-                                    # external` swaps it (select_driver)
+                                    # external` swaps it (select_driver); role: recorder
+                                    # starts first and stops last (`--record`, with_recorder)
       - name: driver
         cmd: [python3, /path/to/driver.py]              # any command instead of package/exe
 
@@ -193,3 +194,18 @@ def select_driver(graph: GraphSpec, driver: str) -> GraphSpec:
     nodes = tuple(new if n is old else n for n in graph.nodes)
     return GraphSpec(path=graph.path, description=f"{graph.description} [driver: {driver}]",
                      nodes=nodes)
+
+
+RECORDER = "bag_recorder"
+
+
+def with_recorder(graph: GraphSpec, bag: Path, args: tuple[str, ...] = ()) -> GraphSpec:
+    """`graph` with a bag recorder (haptic_bag `bag_record`) writing `bag`: started first, so
+    it is listening when the others come up, and stopped last, so it hears their last words."""
+    if any(n.role == "recorder" for n in graph.nodes):
+        raise GraphError(f"{graph.path}: already has a recorder node")
+    common = tuple(p for p in graph.nodes[0].params if "haptic_bringup" in str(p)) \
+        if graph.nodes else ()
+    recorder = NodeSpec(name=RECORDER, package="haptic_bag", executable="bag_record",
+                        args=("-o", str(bag), *args), params=common, role="recorder")
+    return GraphSpec(graph.path, graph.description, (recorder, *graph.nodes))

@@ -23,6 +23,8 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
+from haptic_bag.recorder import default_bag_name
+
 from haptic_bringup.graph_spec import (
     DRIVERS,
     GraphError,
@@ -30,6 +32,7 @@ from haptic_bringup.graph_spec import (
     NodeSpec,
     load_graph,
     select_driver,
+    with_recorder,
 )
 from haptic_bringup.processes import (
     ExecutableNotFound,
@@ -41,6 +44,7 @@ from haptic_bringup.processes import (
     write_overrides,
 )
 
+RECORDER_GRACE_S = 15.0  # s: closing a bag writes its last segment; never cut that short
 DISCOVERY_RANGES = ("LOCALHOST", "SUBNET", "OFF", "SYSTEM_DEFAULT")
 _COLOURS = ("36", "33", "35", "32", "34", "31")
 
@@ -140,7 +144,10 @@ class Launcher:
                 self.request_stop(f"duration of {duration_s:g} s elapsed")
             time.sleep(0.02)
         self._log(f"stopping ({self._stop_reason})")
-        stop(list(self.procs.values()), grace_s=self.grace_s)
+        last = [n.name for n in self.graph.nodes if n.role == "recorder" and n.name in self.procs]
+        stop([p for n, p in self.procs.items() if n not in last], grace_s=self.grace_s)
+        self._drain()
+        stop([self.procs[n] for n in last], grace_s=max(self.grace_s, RECORDER_GRACE_S))
         time.sleep(0.05)
         self._drain()
         for name, proc in self.procs.items():
@@ -177,9 +184,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--driver", choices=DRIVERS, default="graph",
                         help="swap the graph's driver node: sim, mock (no physics), external "
                              "(a driver you run: wait for its topics) or graph (as written)")
+    parser.add_argument("--record", nargs="?", const="out/bags", default=None, metavar="DIR",
+                        help="record the session to a bag in DIR (default out/bags): "
+                             "DIR/<graph>_<date-time>, printed as 'BAG <path>' at the end")
     args = parser.parse_args(list(argv) if argv is not None else None)
+    bag: Path | None = None
     try:
         graph = select_driver(load_graph(args.graph), args.driver)
+        if args.record is not None:
+            bag = (Path(args.record) / default_bag_name(prefix=graph.path.stem)).absolute()
+            if bag.exists():
+                raise ValueError(f"bag {bag} exists already; not overwriting it")
+            graph = with_recorder(graph, bag)
         env = build_env(args.domain_id, args.discovery)
         if args.print:
             with tempfile.TemporaryDirectory() as tmp:
@@ -203,7 +219,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         flush=True,
     )
     try:
-        return launcher.run(duration_s=args.duration)
+        code = launcher.run(duration_s=args.duration)
+        if bag is not None:
+            if (bag / "metadata.yaml").exists():
+                print(f"BAG {bag}", flush=True)
+            else:
+                print(f"haptic_launch: error: the recorder wrote no complete bag at {bag}",
+                      file=sys.stderr)
+                code = code or 1
+        return code
     except ExecutableNotFound as exc:
         print(f"haptic_launch: error: {exc}", file=sys.stderr)
         stop(list(launcher.procs.values()))

@@ -1,0 +1,159 @@
+"""Open a bag (directory or bare .mcap) and say what is in it, cut segments included.
+
+Reading is `rosbags`' AnyReader over the segments metadata.yaml lists, so nothing here is
+needed to read our bags; what this adds is the recorder's failure mode: a segment that was
+being written when the recorder was killed sits in `<name>_<k>.active/` without an MCAP footer.
+`open_bag` names it, and counts the messages of its complete chunks (readable with the `mcap`
+stream reader), instead of failing or silently ignoring it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from mcap.exceptions import McapError
+from mcap.records import Chunk, Message
+from mcap.stream_reader import StreamReader
+from rosbags.highlevel import AnyReader
+from rosbags.interfaces import Connection
+
+from .bag_writer import ACTIVE_SUFFIX
+
+
+class BagError(Exception):
+    """A path that is not a readable bag, with the reason."""
+
+
+@dataclass(frozen=True)
+class CutSegment:
+    """A segment left open by a killed recorder."""
+
+    path: Path
+    recoverable_messages: int  # messages in its complete chunks
+
+    def describe(self) -> str:
+        return (f"segment {self.path.name} is cut (recorder killed while writing it: no MCAP "
+                f"footer); {self.recoverable_messages} messages in complete chunks, not read")
+
+
+@dataclass(frozen=True)
+class TopicSummary:
+    name: str
+    msgtype: str
+    count: int
+    rate_hz: float
+    rihs01: str
+    qos: tuple = ()
+
+
+@dataclass
+class BagSummary:
+    path: Path
+    files: list[Path]
+    size_bytes: int
+    start_ns: int
+    end_ns: int
+    topics: list[TopicSummary]
+    cut: list[CutSegment] = field(default_factory=list)
+
+    @property
+    def duration_s(self) -> float:
+        return max(0, self.end_ns - self.start_ns) / 1e9
+
+    @property
+    def message_count(self) -> int:
+        return sum(t.count for t in self.topics)
+
+
+def _recoverable(path: Path) -> int:
+    """Messages in the complete chunks of a truncated MCAP file."""
+    count = 0
+    try:
+        with path.open("rb") as f:
+            for record in StreamReader(f, emit_chunks=False).records:
+                if isinstance(record, Message):
+                    count += 1
+                elif isinstance(record, Chunk):  # pragma: no cover - emit_chunks=False
+                    pass
+    except (McapError, EOFError, ValueError, OSError, AssertionError, KeyError):
+        pass
+    return count
+
+
+def cut_segments(bag: Path) -> list[CutSegment]:
+    """The segments of `bag` that were never closed."""
+    if not bag.is_dir():
+        return []
+    return [CutSegment(f, _recoverable(f))
+            for d in sorted(bag.glob(f"*{ACTIVE_SUFFIX}")) for f in sorted(d.glob("*.mcap"))]
+
+
+def _check(path: Path) -> None:
+    if not path.exists():
+        raise BagError(f"{path}: no such bag")
+    if path.is_dir() and not (path / "metadata.yaml").exists():
+        cut = cut_segments(path)
+        why = ("; " + "; ".join(c.describe() for c in cut)) if cut else ""
+        raise BagError(f"{path}: no metadata.yaml: not a rosbag2 bag, or the recorder was "
+                       f"killed before closing its first segment{why}")
+
+
+def reader(path: Path | str) -> AnyReader:
+    """An (unopened) AnyReader of a bag directory or bare .mcap file, with a clear error."""
+    path = Path(path)
+    _check(path)
+    return AnyReader([path])
+
+
+def summarize(path: Path | str) -> BagSummary:
+    """Topics, types, counts, rates, duration, size of a bag (one pass over its timestamps)."""
+    path = Path(path)
+    _check(path)
+    try:
+        with AnyReader([path]) as bag:
+            first: dict[str, int] = {}
+            last: dict[str, int] = {}
+            for conn, stamp, _ in bag.messages():
+                first.setdefault(conn.topic, stamp)
+                last[conn.topic] = stamp
+            topics = []
+            for conn in _unique(bag.connections):
+                count = sum(c.msgcount for c in bag.connections if c.topic == conn.topic)
+                span = (last.get(conn.topic, 0) - first.get(conn.topic, 0)) / 1e9
+                rate = (count - 1) / span if count > 1 and span > 0 else 0.0
+                qos = tuple(getattr(conn.ext, "offered_qos_profiles", ()) or ())
+                topics.append(TopicSummary(conn.topic, conn.msgtype, count, rate, conn.digest,
+                                           qos))
+            files = _files(path, bag)
+            start, end = (bag.start_time, bag.end_time) if bag.message_count else (0, 0)
+    except BagError:
+        raise
+    except Exception as exc:  # rosbags raises several types for a damaged file
+        raise BagError(f"{path}: cannot read: {exc}") from exc
+    size = sum(f.stat().st_size for f in files)
+    return BagSummary(path, files, size, start, end, topics, cut_segments(path))
+
+
+def _unique(connections: Sequence[Connection]) -> list[Connection]:
+    seen, out = set(), []
+    for c in connections:
+        if c.topic not in seen:
+            seen.add(c.topic)
+            out.append(c)
+    return out
+
+
+def _files(path: Path, bag: AnyReader) -> list[Path]:
+    if path.is_file():
+        return [path]
+    return sorted(path.glob("*.mcap"))
+
+
+def messages(path: Path | str, topics: Sequence[str] = ()) -> Iterator[tuple[str, str, int, bytes]]:
+    """(topic, type, bag timestamp ns, raw CDR bytes) in time order, optionally for `topics`."""
+    with reader(path) as bag:
+        conns = [c for c in bag.connections if not topics or c.topic in topics]
+        for conn, stamp, data in bag.messages(connections=conns):
+            yield conn.topic, conn.msgtype, stamp, data

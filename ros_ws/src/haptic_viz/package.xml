@@ -15,12 +15,14 @@
   <exec_depend>haptic_description</exec_depend>
   <exec_depend>haptic_msgs</exec_depend>
   <exec_depend>tf2_msgs</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <!-- foxglove-sdk (pip): requirements-python.txt (no rosdep key). -->
+  <!-- mujoco (pip, tactile_views reads the pad from the MJCF): requirements.txt (no rosdep key). -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -13,6 +13,7 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>tf2_msgs</exec_depend>
   <exec_depend>haptic_msgs</exec_depend>
   <exec_depend>haptic_common</exec_depend>
   <exec_depend>haptic_description</exec_depend>

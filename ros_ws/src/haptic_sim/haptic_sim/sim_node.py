@@ -3,7 +3,9 @@
 Publishes what the real drivers publish (`/clock`, `joint_states`, `ft_sensor/wrench`,
 `tactile/image`) and takes what the KUKA takes in joint-impedance mode
 (`joint_impedance_command`). Sim-only services live under `sim/` so nothing above depends on
-them in normal operation.
+them in normal operation. `/tf_static` (transient local) holds world -> `table` and world ->
+`object/<name>` for every object where it is (placed, or parked out of the way), published
+again, the full set, after each placement and reset: viewers draw the scene from it.
 
 Threads: the main thread owns the simulator and steps it; a single-threaded executor spins in a
 background thread and hands commands and service requests over through a queue, so the
@@ -23,7 +25,7 @@ from concurrent.futures import Future
 from typing import Any
 
 import rclpy
-from geometry_msgs.msg import PoseStamped, WrenchStamped
+from geometry_msgs.msg import PoseStamped, TransformStamped, WrenchStamped
 from haptic_common.messages import image_to_msg, pose_to_msg, stamp
 from haptic_description.command_guard import CommandGuard
 from haptic_description.kinematics import Kinematics
@@ -32,9 +34,15 @@ from haptic_msgs.srv import GetDriverInfo, GetSimInfo, PlaceObject, ResetSim
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.qos import (
+    DurabilityPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+    qos_profile_sensor_data,
+)
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Image, JointState
+from tf2_msgs.msg import TFMessage
 
 from .pacing import Pacer
 from .simulator import HapticSimulator
@@ -80,6 +88,9 @@ class SimNode(Node):
         self.pub_joints = self.create_publisher(JointState, "joint_states", sensor_qos)
         self.pub_wrench = self.create_publisher(WrenchStamped, "ft_sensor/wrench", sensor_qos)
         self.pub_tactile = self.create_publisher(Image, "tactile/image", sensor_qos)
+        self.pub_scene = self.create_publisher(
+            TFMessage, "/tf_static", QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                                                durability=DurabilityPolicy.TRANSIENT_LOCAL))
         self.create_subscription(JointImpedanceCommand, "joint_impedance_command",
                                  self._on_command, 10)
         self.create_service(PlaceObject, "sim/place_object", self._on_place)
@@ -111,6 +122,7 @@ class SimNode(Node):
     def _on_place(self, req: PlaceObject.Request, res: PlaceObject.Response):
         def place() -> str:
             self.sim.place_object(req.object or None, req.zone, req.dx, req.dy, req.dyaw)
+            self.publish_scene()
             what = req.object or "nothing"
             return f"placed {what} in {req.zone} (dx={req.dx:g}, dy={req.dy:g}, dyaw={req.dyaw:g})"
 
@@ -123,6 +135,7 @@ class SimNode(Node):
                     self.sim.place_object(None, zone)
             self.sim.reset()
             self.guard.reset()
+            self.publish_scene()
             return "reset to home" + (", objects cleared" if req.clear_objects else "")
 
         return self._answer(reset, res)
@@ -231,9 +244,25 @@ class SimNode(Node):
             img.data = sim.tactile_image().tobytes()
             self.pub_tactile.publish(img)
 
+    def publish_scene(self) -> None:
+        """/tf_static: the table and every object body as they stand now (physics thread)."""
+        msg, ts = TFMessage(), stamp(self.sim.time)
+        model, data = self.sim.model, self.sim.data
+        for child, body in [("table", "table")] + [(f"object/{o}", o) for o in
+                                                   sorted(self.sim.config.objects)]:
+            b = model.body(body).id
+            t = TransformStamped(child_frame_id=child)
+            t.header.stamp, t.header.frame_id = ts, self.frames["world_frame"]
+            tr, rot = t.transform.translation, t.transform.rotation
+            tr.x, tr.y, tr.z = data.xpos[b].tolist()
+            rot.w, rot.x, rot.y, rot.z = data.xquat[b].tolist()
+            msg.transforms.append(t)
+        self.pub_scene.publish(msg)
+
     def run(self) -> None:
         """The physics loop (main thread) until rclpy shuts down."""
         cycle = 0
+        self.publish_scene()
         self.publish_state(with_tactile=True)
         while rclpy.ok():
             if self.lockstep:

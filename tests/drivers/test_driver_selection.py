@@ -18,7 +18,7 @@ def commands(*args: str) -> list[str]:
 
 def test_the_driver_option_swaps_only_the_driver_node() -> None:
     sim, mock, ext = (commands("demo", "--driver", d) for d in ("sim", "mock", "external"))
-    assert len(sim) == len(mock) == len(ext) == 5
+    assert len(sim) == len(mock) == len(ext) == 7
     assert any("/sim_node " in c and "lockstep" not in c for c in sim)
     assert any("/mock_driver " in c for c in mock) and not any("sim_node" in c for c in mock)
     assert any("/wait_for_driver " in c for c in ext) and not any("sim_node" in c for c in ext)

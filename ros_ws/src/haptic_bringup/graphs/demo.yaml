@@ -21,6 +21,14 @@ nodes:
     package: ham_agent
     executable: ham_agent_node
     params: [pkg://ham_agent/config/ham_agent.yaml]
+  - name: robot_state_publisher   # /tf, /tf_static, robot_description for RViz / Foxglove
+    package: haptic_viz
+    executable: robot_state_publisher
+    params: [pkg://haptic_viz/config/robot_state_publisher.yaml]
+  - name: tactile_viz             # tactile/image_mono8, tactile/markers
+    package: haptic_viz
+    executable: tactile_viz
+    params: [pkg://haptic_viz/config/tactile_viz.yaml]
   - name: identify_cli
     package: ham_agent
     executable: identify_cli

@@ -19,9 +19,12 @@ WORKSPACE = {p.parent.name for p in SRC.glob("*/package.xml")}
 # Python import -> rosdep key (pip-only packages have none: they must be named in a comment)
 ROSDEP = {"numpy": "python3-numpy", "yaml": "python3-yaml", "h5py": "python3-h5py",
           "tqdm": "python3-tqdm", "matplotlib": "python3-matplotlib", "PIL": "python3-pil"}
-PIP_ONLY = {"mujoco", "torch"}
+PIP_ONLY = {"mujoco", "torch", "rosbags", "mcap", "foxglove"}
 ROS = {"rclpy", "builtin_interfaces", "std_msgs", "sensor_msgs", "geometry_msgs", "std_srvs",
        "rosgraph_msgs", "action_msgs", "ament_index_python"}
+# Interface packages a node may need without importing them: the recorder, player and bridge
+# load message classes by type name (haptic_common.interfaces.message_class).
+INTERFACES = {"haptic_msgs", "tf2_msgs"}
 NOT_ON_ROBOT = {"haptic_sim"}  # the simulator: a robot computer runs without it
 
 
@@ -67,7 +70,7 @@ def test_package_xml_declares_what_the_code_imports_and_runs(package: str) -> No
             assert f"{mod} (pip" in text, f"{package}: imports {mod}; say so in a comment"
     assert needed <= deps, f"{package}/package.xml lacks {sorted(needed - deps)}"
     # and declares no workspace package it neither imports nor runs
-    unused = {d for d in deps & WORKSPACE if d not in used and d != "haptic_msgs"}
+    unused = {d for d in deps & WORKSPACE if d not in used and d not in INTERFACES}
     assert not unused, f"{package}/package.xml declares unused {sorted(unused)}"
 
 

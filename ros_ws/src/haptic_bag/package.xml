@@ -17,7 +17,8 @@
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <!-- rosbags (pip): requirements-python.txt (no rosdep key). -->
+  <exec_depend>python3-pil</exec_depend>
+  <!-- rosbags (pip, bags), mcap (pip, cut-segment recovery): requirements-python.txt. -->
 
   <test_depend>python3-pytest</test_depend>
 

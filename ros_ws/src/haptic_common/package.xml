@@ -17,6 +17,7 @@
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <!-- rosbags (pip: the typestore behind message definitions and bag QoS): requirements-python.txt. -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -21,7 +21,7 @@
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <!-- foxglove-sdk (pip): requirements-python.txt (no rosdep key). -->
+  <!-- foxglove (pip: foxglove-sdk, the live bridge): requirements-python.txt (no rosdep key). -->
   <!-- mujoco (pip, tactile_views reads the pad from the MJCF): requirements.txt (no rosdep key). -->
 
   <test_depend>python3-pytest</test_depend>

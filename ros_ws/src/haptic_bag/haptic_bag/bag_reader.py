@@ -13,8 +13,9 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import yaml
 from mcap.exceptions import McapError
-from mcap.records import Chunk, Message
+from mcap.records import Message
 from mcap.stream_reader import StreamReader
 from rosbags.highlevel import AnyReader
 from rosbags.interfaces import Connection
@@ -32,8 +33,13 @@ class CutSegment:
 
     path: Path
     recoverable_messages: int  # messages in its complete chunks
+    closed: bool = False       # complete, but not yet listed in metadata.yaml
 
     def describe(self) -> str:
+        if self.closed:
+            return (f"segment {self.path.name} is complete but not listed in metadata.yaml "
+                    f"(recorder killed while closing it); {self.recoverable_messages} "
+                    f"messages, readable as a bare .mcap, not read with the bag")
         return (f"segment {self.path.name} is cut (recorder killed while writing it: no MCAP "
                 f"footer); {self.recoverable_messages} messages in complete chunks, not read")
 
@@ -73,21 +79,27 @@ def _recoverable(path: Path) -> int:
     try:
         with path.open("rb") as f:
             for record in StreamReader(f, emit_chunks=False).records:
-                if isinstance(record, Message):
-                    count += 1
-                elif isinstance(record, Chunk):  # pragma: no cover - emit_chunks=False
-                    pass
+                count += isinstance(record, Message)
     except (McapError, EOFError, ValueError, OSError, AssertionError, KeyError):
         pass
     return count
 
 
 def cut_segments(bag: Path) -> list[CutSegment]:
-    """The segments of `bag` that were never closed."""
+    """The segments of `bag` that were never closed, and closed ones metadata.yaml does not
+    list yet (a kill between moving a closed segment into place and rewriting the metadata:
+    complete, readable as a bare .mcap, but not part of the bag's reading)."""
     if not bag.is_dir():
         return []
-    return [CutSegment(f, _recoverable(f))
-            for d in sorted(bag.glob(f"*{ACTIVE_SUFFIX}")) for f in sorted(d.glob("*.mcap"))]
+    cut = [CutSegment(f, _recoverable(f))
+           for d in sorted(bag.glob(f"*{ACTIVE_SUFFIX}")) for f in sorted(d.glob("*.mcap"))]
+    meta = bag / "metadata.yaml"
+    if meta.exists():
+        info = yaml.safe_load(meta.read_text()) or {}
+        listed = set(info.get("rosbag2_bagfile_information", {}).get("relative_file_paths", []))
+        cut += [CutSegment(f, _recoverable(f), closed=True)
+                for f in sorted(bag.glob("*.mcap")) if f.name not in listed]
+    return cut
 
 
 def _check(path: Path) -> None:

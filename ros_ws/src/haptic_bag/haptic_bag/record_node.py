@@ -16,7 +16,9 @@ in rosbag2 without use_sim_time; the sim's time is in the messages' headers and 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
 import time
 from collections.abc import Sequence
 
@@ -24,8 +26,9 @@ import rclpy
 from haptic_common.interfaces import UnknownType, message_class
 from haptic_common.qos import adapted_qos, to_bag_qos
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
 from .bag_writer import BagExists, SegmentedBagWriter
@@ -44,6 +47,7 @@ class RecordNode(Node):
         self.clock = Clock(clock_type=ClockType.SYSTEM_TIME)  # bag time: wall, never /clock
         self.subs = {}
         self._stop_at = time.monotonic() + duration_s if duration_s > 0 else None
+        self.done = threading.Event()  # set by SIGINT/SIGTERM or the duration
         self.create_timer(discovery_period, self.discover)
         self.create_timer(ROTATE_CHECK_S, self._tick)
         self.discover()
@@ -79,7 +83,7 @@ class RecordNode(Node):
     def _tick(self) -> None:
         self.recorder.writer.rotate_if_due(self.clock.now().nanoseconds)
         if self._stop_at is not None and time.monotonic() >= self._stop_at:
-            raise SystemExit(0)
+            self.done.set()
 
 
 def parse_args(argv: Sequence[str]) -> argparse.Namespace:
@@ -115,7 +119,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ValueError, BagExists) as exc:
         print(f"bag_record: error: {exc}", file=sys.stderr)
         return 2
-    rclpy.init(args=argv)
+    # Signals only set a flag: a KeyboardInterrupt raised inside a write could leave a segment
+    # half-registered; the loop below notices the flag between callbacks and closes the bag.
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     try:
         recorder = Recorder(writer, selection)
@@ -124,9 +133,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         node.get_logger().info(f"recording to {writer.path}")
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException, SystemExit):
-        pass
+        while not (stop.is_set() or node.done.is_set()):
+            executor.spin_once(timeout_sec=0.1)
     finally:
         writer.close()
         if node is not None:

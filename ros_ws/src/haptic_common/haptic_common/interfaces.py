@@ -103,18 +103,22 @@ def _action_type_names() -> frozenset[str]:
 
 
 def _unalias(text: str) -> str:
-    """Give the aliased action types their real names again (`pkg/action/Name`, in field
-    lines and `MSG:` headers), so readers that recompute the hash from the text agree."""
+    """Give the aliased action types their real names again: `MSG: pkg/action/Name` headers,
+    and same-package relative references (`Name field`) in field lines, which both rosbags
+    (relative to the owner: `pkg/action/`) and the ROS msg parser of mcap-ros2 and Foxglove
+    (relative to the package) resolve; a three-part name in a field line is not valid msg."""
     lines = []
     for line in text.splitlines(keepends=True):
-        head, sep, rest = line.partition(" ")
-        base = head.split("[")[0]
-        prefix = "MSG: " if head == "MSG:" else ""
-        candidate = rest.strip() if prefix else base
-        pkg, _, name = candidate.partition("/")
-        full = f"{pkg}/action/{name}"
-        if "/" not in name and full in _action_type_names():
-            line = (f"MSG: {full}\n" if prefix else line.replace(base, full, 1))
+        head, _, rest = line.partition(" ")
+        if head == "MSG:":
+            pkg, _, name = rest.strip().partition("/")
+            if f"{pkg}/action/{name}" in _action_type_names():
+                line = f"MSG: {pkg}/action/{name}\n"
+        else:
+            base = head.split("[")[0]
+            pkg, _, name = base.partition("/")
+            if name and f"{pkg}/action/{name}" in _action_type_names():
+                line = line.replace(base, name, 1)
         lines.append(line)
     return "".join(lines)
 

@@ -16,6 +16,7 @@ from contextlib import contextmanager
 import pytest
 import yaml
 from haptic_bringup.graph_spec import share_dir
+from haptic_common.interfaces import UnknownType, message_class
 from haptic_description.robot import default_robot
 from haptic_viz.foxglove_bridge import (
     DEFAULTS,
@@ -24,7 +25,6 @@ from haptic_viz.foxglove_bridge import (
     BridgeParams,
     Plan,
     PublisherQos,
-    message_class,
     subscription_qos,
 )
 from mcap_ros2._dynamic import generate_dynamic
@@ -88,7 +88,7 @@ def test_message_classes_come_from_type_names() -> None:
     assert message_class("sensor_msgs/msg/JointState") is JointState
     assert message_class("haptic_msgs/action/ExecuteGlance_FeedbackMessage") \
         is ExecuteGlance.Impl.FeedbackMessage
-    with pytest.raises(ValueError, match="no Python class"):
+    with pytest.raises(UnknownType, match="no Python message class"):
         message_class("no_such_pkg/msg/Thing")
 
 

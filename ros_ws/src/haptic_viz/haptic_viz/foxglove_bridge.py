@@ -22,7 +22,6 @@ the replay from the server's, so the latch buffers are guarded by a lock.
 
 from __future__ import annotations
 
-import importlib
 import ipaddress
 import math
 import re
@@ -33,7 +32,7 @@ from dataclasses import dataclass, field
 
 import foxglove
 from foxglove.websocket import ChannelView, Client, ServerListener, WebSocketServer
-from haptic_common.interfaces import UnknownType, message_definition
+from haptic_common.interfaces import UnknownType, message_class, message_definition
 
 DEFAULTS: dict[str, object] = {
     "host": "127.0.0.1",       # localhost only unless configured: the server has no auth
@@ -147,24 +146,6 @@ def _period(value: object) -> float:
 
 
 # -- types ---------------------------------------------------------------------------------
-def message_class(type_name: str) -> type:
-    """The generated Python class of `pkg/msg/Name` (or an action's `pkg/action/X_Suffix`, e.g.
-    `X_FeedbackMessage` on `<action>/_action/feedback`, which lives at `pkg.action.X.Impl`).
-    ValueError when it cannot be imported."""
-    parts = type_name.split("/")
-    if len(parts) != 3 or not all(parts):
-        raise ValueError(f"{type_name!r} is not a 'pkg/kind/Name' type name")
-    pkg, kind, name = parts
-    try:
-        module = importlib.import_module(f"{pkg}.{kind}")
-        if kind == "action" and "_" in name:
-            action, _, suffix = name.rpartition("_")
-            return getattr(getattr(module, action).Impl, suffix)
-        return getattr(module, name)
-    except (ImportError, AttributeError) as exc:
-        raise ValueError(f"no Python class for {type_name} ({exc})") from None
-
-
 def schema(type_name: str) -> foxglove.Schema:
     """The channel schema of `type_name`: ros2msg, every nested definition concatenated.
     UnknownType if haptic_common.interfaces does not know it."""

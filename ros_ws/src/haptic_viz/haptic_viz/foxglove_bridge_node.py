@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import sys
 
+from haptic_common.interfaces import message_class
 from haptic_common.spinning import run_node
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -27,7 +28,6 @@ from .foxglove_bridge import (
     BridgeStartError,
     Plan,
     PublisherQos,
-    message_class,
 )
 
 LIST_PARAMETERS = ("topics", "exclude")  # typed: rclpy cannot infer a type from []

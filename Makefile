@@ -15,7 +15,7 @@ WS_INPUTS := $(shell find ros_ws/src -type f ! -path '*/__pycache__/*' \
 .PHONY: demo test build venv lint render dataset models plots clean
 
 demo: build
-	$(RUN) haptic_launch demo
+	$(RUN) haptic_launch demo --record out/bags
 
 test: build
 	$(RUN) $(VENV)/bin/python -m pytest

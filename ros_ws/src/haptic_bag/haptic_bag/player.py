@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 Message = tuple[str, int, bytes]  # (topic, bag time ns, raw CDR)
 MAX_SLEEP_S = 0.05  # wake at least this often to notice a stop request
+EPS_S = 1e-6  # what counts as "now": float rounding must neither skip nor spin
 
 
 @dataclass(frozen=True)
@@ -57,7 +58,8 @@ class Player:
         o = self.options
         first_ns = self.bag_start_ns + int(o.start_offset * 1e9)
         wall_start = self.now()
-        last_clock = -1.0
+        period = 1.0 / o.clock_hz if self.publish_clock is not None else 0.0
+        next_clock = wall_start
         for topic, stamp, data in self.messages():
             if stamp < first_ns:
                 continue
@@ -66,15 +68,15 @@ class Player:
                 if stop():
                     return False
                 t = self.now()
-                if self.publish_clock is not None and t - last_clock >= 1.0 / o.clock_hz:
+                if period and t >= next_clock - EPS_S:
                     self.publish_clock(first_ns + int((t - wall_start) * o.rate * 1e9))
-                    last_clock = t
-                if t >= due:
+                    next_clock += period
+                    if next_clock <= t:  # fell behind (a slow publish): restart the grid
+                        next_clock = t + period
+                if t >= due - EPS_S:
                     break
-                wait = due - t
-                if self.publish_clock is not None:
-                    wait = min(wait, max(0.0, last_clock + 1.0 / o.clock_hz - t))
-                self.sleep(min(wait, MAX_SLEEP_S))
+                wait = min(due, next_clock) - t if period else due - t
+                self.sleep(min(max(wait, EPS_S), MAX_SLEEP_S))
             self.publish(topic, data)
             self.published += 1
         return True

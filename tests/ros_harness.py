@@ -142,9 +142,14 @@ class RosGraph:
         return future.result()
 
     def action_client(self, action_type: type, name: str, timeout: float = 20.0):
-        """An action client whose server is already available."""
+        """An action client whose server is already available, and has had a moment to discover
+        the client back: a goal sent the instant the client sees the server can lose its
+        acceptance ("failed to send response (timeout)" in the server, seen once in ~20 runs
+        of a loaded suite), and the test would wait for an answer that never comes."""
         client = ActionClient(self.node, action_type, name)
         self.spin_until(client.server_is_ready, timeout, f"action {name}")
+        settle = time.monotonic() + 1.0
+        self.spin_until(lambda: time.monotonic() > settle, 5.0, "discovery to settle")
         return client
 
     def send_goal(self, client, goal, timeout: float = 20.0, feedback=None):

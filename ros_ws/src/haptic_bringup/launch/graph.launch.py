@@ -1,8 +1,12 @@
 """Launch any haptic-glance graph file with apt ROS 2 (`ros2 launch haptic_bringup graph.launch.py
 graph:=demo driver:=mock`). It reads the same graphs/*.yaml as `haptic_launch`, so the two
-cannot drift; `driver` is haptic_launch's --driver (graph, sim, mock, external)."""
+cannot drift; `driver` is haptic_launch's --driver (graph, sim, mock, external), `record:=DIR`
+its --record (a bag DIR/<graph>_<date-time>; `ros2 bag record` works as well here)."""
 
-from haptic_bringup.graph_spec import load_graph, select_driver
+from pathlib import Path
+
+from haptic_bag.recorder import default_bag_name
+from haptic_bringup.graph_spec import load_graph, select_driver, with_recorder
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler
 from launch.event_handlers import OnProcessExit
@@ -14,6 +18,10 @@ from launch_ros.actions import Node
 def _nodes(context):
     graph = select_driver(load_graph(LaunchConfiguration("graph").perform(context)),
                           LaunchConfiguration("driver").perform(context))
+    record = LaunchConfiguration("record").perform(context)
+    if record:
+        graph = with_recorder(graph, Path(record).absolute()
+                              / default_bag_name(prefix=graph.path.stem))
     actions = []
     for spec in graph.nodes:
         if spec.cmd:
@@ -48,6 +56,8 @@ def generate_launch_description() -> LaunchDescription:
             DeclareLaunchArgument("graph", default_value="demo", description="graph name or path"),
             DeclareLaunchArgument("driver", default_value="graph",
                                   description="graph | sim | mock | external"),
+            DeclareLaunchArgument("record", default_value="",
+                                  description="record the session to a bag in this directory"),
             OpaqueFunction(function=_nodes),
         ]
     )

@@ -18,6 +18,7 @@
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <!-- torch (pip): installed from PyPI by requirements.txt / the Dockerfile (no rosdep key). -->
+  <!-- gymnasium (pip), ap_gym (pip), sb3_contrib (pip), stable_baselines3 (pip): the task as an environment (ham_agent.envs) and a second learner; requirements-python.txt. -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -20,7 +20,7 @@ import time
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import torch
 import yaml
@@ -85,15 +85,32 @@ def dataset_digest(ds: GlanceDataset) -> str:
         ds.pressure.tobytes()).hexdigest())
 
 
-class Trainer:
-    """One model, its optimiser and its schedule; `step()` is one REINFORCE update."""
+class EpisodeSource(Protocol):
+    """Where a training batch's glances come from instead of the table (an environment).
 
-    def __init__(self, table: GlanceTable, model_cfg: HamConfig, tc: TrainConfig) -> None:
+    `begin` gets the trainer's label draw (drawn as without a source, so its generator stays
+    in step) and returns the labels the batch really has; the source is then the sensor.
+    """
+
+    def begin(self, labels: torch.Tensor) -> torch.Tensor: ...
+
+    def __call__(self, labels: torch.Tensor, pose: torch.Tensor) -> torch.Tensor: ...
+
+
+class Trainer:
+    """One model, its optimiser and its schedule; `step()` is one REINFORCE update.
+
+    `source` (optional): an `EpisodeSource` that serves the glances, e.g. the cached
+    environment (`ham_agent.envs.ham_env_training`); without one, the table does.
+    """
+
+    def __init__(self, table: GlanceTable, model_cfg: HamConfig, tc: TrainConfig,
+                 source: EpisodeSource | None = None) -> None:
         if model_cfg.classes != table.classes:
             raise ValueError(f"model has {model_cfg.classes} classes, dataset {table.classes}")
         torch.set_num_threads(tc.threads)
         torch.manual_seed(tc.seed)
-        self.table, self.tc = table, tc
+        self.table, self.tc, self.source = table, tc, source
         self.gen = torch.Generator().manual_seed(tc.seed)
         self.model = HAM(model_cfg)
         params = self.model.parameters()
@@ -118,7 +135,10 @@ class Trainer:
         for g in self.opt.param_groups:
             g["lr"] = self.lr()
         labels = torch.randint(0, self.table.classes, (tc.batch_size,), generator=self.gen)
-        ep = model(self.sensor, labels, tc.glances, random_policy=tc.random_policy,
+        sensor = self.sensor
+        if self.source is not None:
+            labels, sensor = self.source.begin(labels), self.source
+        ep = model(sensor, labels, tc.glances, random_policy=tc.random_policy,
                    generator=self.gen)
         losses = ham_loss(ep, labels, random_policy=tc.random_policy,
                           reinforce_weight=tc.reinforce_weight,

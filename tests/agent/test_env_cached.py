@@ -85,5 +85,9 @@ def test_a_pose_outside_the_space_is_refused_not_clipped(data) -> None:
     for bad in ([1.5, 0.0], [0.0, np.nan]):
         with pytest.raises(ValueError, match="glance pose"):
             env.step({"action": np.array(bad, np.float32), "prediction": np.zeros(4)})
+    env.step({"action": np.zeros(2, np.float32), "prediction": np.zeros(4)})
+    env.step({"action": np.zeros(2, np.float32), "prediction": np.zeros(4)})
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step({"action": np.zeros(2, np.float32), "prediction": np.zeros(4)})
     with pytest.raises(ValueError, match="backend"):
         gym.make("HapticGlance-v0", backend="nope")

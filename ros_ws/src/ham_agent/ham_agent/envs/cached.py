@@ -133,6 +133,8 @@ class HapticGlanceEnv(ap_gym.ActiveClassificationEnv):
         return _first(obs), info
 
     def _step(self, action: np.ndarray, prediction: np.ndarray):
+        if self.vec._done[0]:  # as the live env: an ended episode needs reset(), not a glance
+            raise RuntimeError("the episode has ended: call reset() first")
         obs, reward, term, trunc, info, target = self.vec._step(
             np.asarray(action)[None], np.asarray(prediction)[None])
         return (_first(obs), float(reward[0]), bool(term[0]),

@@ -24,11 +24,17 @@ import numpy as np
 import rclpy
 import torch
 from haptic_common.messages import msg_to_image
-from haptic_common.spinning import ActionRejected, helper_node, run_action, spin_with_helper
+from haptic_common.spinning import (
+    ActionRejected,
+    SafeActionClient,
+    helper_node,
+    run_action,
+    spin_with_helper,
+)
 from haptic_common.zones import PHI_LIMIT
 from haptic_msgs.action import ExecuteGlance, IdentifyObject
 from haptic_msgs.msg import ObjectBelief
-from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 
@@ -61,7 +67,7 @@ class AgentNode(Node):
         self._lock = threading.Lock()  # one identification at a time
         self.pub = self.create_publisher(ObjectBelief, "ham/belief", 10)
         self.io = helper_node(self, "io")
-        self.glance = ActionClient(self.io, ExecuteGlance, "execute_glance")
+        self.glance = SafeActionClient(self.io, ExecuteGlance, "execute_glance")  # io thread
         self._server = ActionServer(self, IdentifyObject, "identify_object", self._on_identify,
                                     goal_callback=lambda _g: GoalResponse.ACCEPT,
                                     cancel_callback=lambda _h: CancelResponse.ACCEPT,

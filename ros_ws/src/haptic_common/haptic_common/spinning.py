@@ -35,6 +35,27 @@ CANCEL_WAIT_S = 15.0  # s: a cancelled glance still goes back up
 ACCEPT_TIMEOUT_S = 5.0  # s: goal acceptance takes ~5 ms; longer means the answer was lost
 
 
+class SafeActionClient(ActionClient):
+    """An ActionClient whose goals may be sent while another thread spins its node.
+
+    rclpy 7.1.6's `send_goal_async` sends the goal and only then registers the future for
+    the answer: an acceptance the spinning thread handles in that gap is dropped ("Ignoring
+    unexpected goal response") and the goal waits `run_action`'s re-ask (seen in 1 of ~17
+    goals). One lock around sending and around handling the answers closes the gap."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._send_lock = threading.Lock()
+
+    def send_goal_async(self, *args: Any, **kwargs: Any):
+        with self._send_lock:
+            return super().send_goal_async(*args, **kwargs)
+
+    async def execute(self, taken_data: Any) -> None:
+        with self._send_lock:
+            await super().execute(taken_data)
+
+
 def node_remaps(node_name: str, argv: Sequence[str]) -> list[str]:
     """The `from:=to` rules of `argv`'s `--ros-args` sections aimed at node `node_name`
     (`node_name:from:=to`), without the node prefix; `__node` renames excluded."""

@@ -30,11 +30,16 @@ import numpy as np
 import rclpy
 from haptic_common.messages import msg_to_image
 from haptic_common.operator import Operator
-from haptic_common.spinning import ActionRejected, run_action, spin, wait_future
+from haptic_common.spinning import (
+    ActionRejected,
+    SafeActionClient,
+    run_action,
+    spin,
+    wait_future,
+)
 from haptic_common.zones import PHI_LIMIT
 from haptic_msgs.action import ExecuteGlance
 from haptic_msgs.srv import PlaceObject
-from rclpy.action import ActionClient
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
@@ -65,25 +70,6 @@ def dataset_objects(path: str | Path | None = None) -> tuple[str, ...]:
 
     with h5py.File(path or default_dataset_path(), "r") as h:
         return tuple(o.decode() if isinstance(o, bytes) else str(o) for o in h["objects"][()])
-
-
-class _GoalClient(ActionClient):
-    """rclpy 7.1.6's `send_goal_async` registers the goal's future only after sending the goal:
-    an acceptance the spinning thread handles in between is dropped ("Ignoring unexpected goal
-    response") and the goal waits `run_action`'s 5 s for a re-ask (1 in ~17 goals here). One
-    lock around sending and around handling the answers closes the gap."""
-
-    def __init__(self, *args: Any, **kwargs: Any) -> None:
-        super().__init__(*args, **kwargs)
-        self._send_lock = threading.Lock()
-
-    def send_goal_async(self, *args: Any, **kwargs: Any):
-        with self._send_lock:
-            return super().send_goal_async(*args, **kwargs)
-
-    async def execute(self, taken_data: Any) -> None:
-        with self._send_lock:
-            await super().execute(taken_data)
 
 
 class _SpunOperator(Operator):
@@ -138,7 +124,7 @@ class LiveHapticGlanceEnv(ap_gym.ActiveClassificationEnv):
         try:
             self._node = Node(f"haptic_glance_env_{os.getpid()}_{next(_names)}",
                               context=self._context)
-            self._glance = _GoalClient(self._node, ExecuteGlance, ACTION)
+            self._glance = SafeActionClient(self._node, ExecuteGlance, ACTION)
             self._place = (self._node.create_client(PlaceObject, PLACE_SERVICE)
                            if placement == "sim" else None)
             self._operator = _SpunOperator(self._node) if placement == "operator" else None

@@ -39,6 +39,7 @@ def test_a_glance_is_the_trainers_nearest_entry(data) -> None:
     env = HapticGlanceVectorEnv(64, glances=2, dataset=data)
     env.reset(seed=3)
     poses = np.random.default_rng(0).uniform(-1, 1, (64, 2)).astype(np.float32)
+    poses[:4] = [[-0.625, 0.0], [-0.375, 0.125], [0.875, -0.625], [0.025, 0.025]]  # half-grid
     obs, *_ = env.step({"action": poses, "prediction": np.zeros((64, 4), np.float32)})
     flat = torch.from_numpy(obs["pressure"].reshape(64, -1))
     expected = data.table(torch.from_numpy(env.labels), torch.from_numpy(poses[:, 0]),
@@ -46,6 +47,14 @@ def test_a_glance_is_the_trainers_nearest_entry(data) -> None:
     assert torch.allclose(normalise_pressure(flat), expected)
     ix, ip = data.table.indices(torch.from_numpy(poses[:, 0]), torch.from_numpy(poses[:, 1]))
     assert np.array_equal(obs["outcome"], data.outcome[env.labels, ix.numpy(), ip.numpy()])
+
+
+def test_a_reset_can_take_the_episodes_objects(data) -> None:
+    env = HapticGlanceVectorEnv(3, glances=1, dataset=data)
+    env.reset(seed=0, options={"labels": [3, 0, 2]})
+    assert env.labels.tolist() == [3, 0, 2]
+    with pytest.raises(ValueError, match="class indices"):
+        env.reset(options={"labels": [4, 0, 0]})
 
 
 def test_the_vector_env_agrees_with_the_scalar_one(data) -> None:

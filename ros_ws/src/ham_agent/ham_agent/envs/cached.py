@@ -45,8 +45,9 @@ class CachedGlances:
 
     def glance(self, labels: np.ndarray, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(pressure (B, 16, 16), outcome (B,)) of objects `labels` at normalised `poses`."""
-        ix, ip = self.table.indices(torch.from_numpy(poses[:, 0].astype(np.float64)),
-                                    torch.from_numpy(poses[:, 1].astype(np.float64)))
+        poses = np.ascontiguousarray(poses, dtype=np.float32)  # the trainer rounds in float32
+        ix, ip = self.table.indices(torch.from_numpy(poses[:, 0].copy()),
+                                    torch.from_numpy(poses[:, 1].copy()))
         ix, ip = ix.numpy(), ip.numpy()
         return self.pressure[labels, ix, ip], self.outcome[labels, ix, ip]
 
@@ -82,8 +83,17 @@ class HapticGlanceVectorEnv(ap_gym.ActiveClassificationVectorEnv):
                 "time_step": np.full(n, -1.0, np.float32)}
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        """`options={"labels": [...]}` sets the episodes' objects (class indices), e.g. a
+        trainer's own draw; otherwise they come from the env's seeded generator."""
         super().reset(seed=seed)
         self.labels = self.np_random.integers(0, len(self.data.objects), self.num_envs)
+        if options and "labels" in options:
+            labels = np.asarray(options["labels"], dtype=np.int64)
+            if labels.shape != (self.num_envs,) or labels.min() < 0 \
+                    or labels.max() >= len(self.data.objects):
+                raise ValueError(f"labels must be {self.num_envs} class indices in "
+                                 f"[0, {len(self.data.objects)}), got {options['labels']!r}")
+            self.labels = labels
         self.t[:] = 0
         self._done[:] = False
         return self._empty_obs(self.num_envs), {}

@@ -53,12 +53,11 @@ class EnvSensor:
         if labels.shape != (self.env.num_envs,):
             raise ValueError(f"batch of {labels.shape[0]} episodes, env has "
                              f"{self.env.num_envs}: make num_envs = batch_size")
-        self.env.reset(seed=None if self._seeded else self.seed)
+        # trainer mode: the batch's labels are the trainer's (reset's `labels` option); the env
+        # keeps them for the episode: every batch resets, so no autoreset redraws them
+        options = {"labels": labels.numpy()} if self.mode == "trainer" else None
+        self.env.reset(seed=None if self._seeded else self.seed, options=options)
         self._seeded = True
-        if self.mode == "trainer":
-            # The cached env draws its own labels on reset; the batch's are the trainer's.
-            # It keeps them for the episode: every batch resets, so no autoreset redraws.
-            self.env.labels = labels.numpy().astype(np.int64)
         self._labels = torch.from_numpy(self.env.labels.copy())
         self._t = 0
         return self._labels

@@ -23,8 +23,6 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from haptic_bag.recorder import default_bag_name
-
 from haptic_bringup.graph_spec import (
     DRIVERS,
     GraphError,
@@ -192,6 +190,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         graph = select_driver(load_graph(args.graph), args.driver)
         if args.record is not None:
+            from haptic_bag.recorder import default_bag_name  # only then: it loads rosbags
+
             bag = (Path(args.record) / default_bag_name(prefix=graph.path.stem)).absolute()
             if bag.exists():
                 raise ValueError(f"bag {bag} exists already; not overwriting it")

@@ -53,20 +53,11 @@ def vector_eps(data: CachedGlances, glances: int, num_envs: int, seconds: float)
 def live_glances_per_s(glances: int) -> float:
     sys.path.insert(0, str(REPO / "tests"))
     from ham_agent.envs.live import LiveHapticGlanceEnv
-    from haptic_bringup.graph_spec import share_dir
     from ros_harness import RosGraph
 
     g = RosGraph(Path("/tmp/haptic_glance_bench_env"))
     try:
-        g.start("haptic_sim", "haptic_sim", "sim_node",
-                params=[share_dir("haptic_sim") / "config/sim.yaml"],
-                parameters={"lockstep": True})
-        g.start("cartesian_impedance_controller", "haptic_glance_controller",
-                "cartesian_controller_node", params=[
-                    share_dir("haptic_glance_controller")
-                    / "config/cartesian_impedance_controller.yaml"])
-        g.start("glance_controller", "haptic_glance_controller", "glance_node",
-                params=[share_dir("haptic_glance_controller") / "config/glance_controller.yaml"])
+        g.start_glance_stack()
         env = LiveHapticGlanceEnv(glances=glances, domain_id=g.domain_id)
         try:
             rng = np.random.default_rng(0)

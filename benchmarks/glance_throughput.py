@@ -25,7 +25,6 @@ if "haptic_bringup" not in os.environ.get("AMENT_PREFIX_PATH", ""):  # re-exec i
              [str(REPO / "tools" / "ros_env.sh"), sys.executable, *sys.argv])
 
 import numpy as np  # noqa: E402
-from haptic_bringup.graph_spec import share_dir  # noqa: E402
 from haptic_description.kinematics import Kinematics  # noqa: E402
 from haptic_glance_controller.glance_machine import GlanceMachine, Outcome  # noqa: E402
 from haptic_glance_controller.impedance_control import CartesianImpedanceController  # noqa: E402
@@ -66,15 +65,7 @@ def graph(glances: list[tuple[str, float, float]], log_dir: Path
           ) -> tuple[float, list[tuple[str, float]]]:
     g = RosGraph(log_dir)
     try:
-        g.start("haptic_sim", "haptic_sim", "sim_node",
-                params=[share_dir("haptic_sim") / "config/sim.yaml"],
-                parameters={"lockstep": True})
-        g.start("cartesian_impedance_controller", "haptic_glance_controller",
-                "cartesian_controller_node",
-                params=[share_dir("haptic_glance_controller")
-                        / "config/cartesian_impedance_controller.yaml"])
-        g.start("glance_controller", "haptic_glance_controller", "glance_node",
-                params=[share_dir("haptic_glance_controller") / "config/glance_controller.yaml"])
+        g.start_glance_stack()
         glance = g.action_client(ExecuteGlance, "execute_glance", timeout=30)
         place = g.client(PlaceObject, "sim/place_object", timeout=30)
         time.sleep(1.0)  # let the controller see joint states

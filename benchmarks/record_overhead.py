@@ -30,7 +30,6 @@ sys.path.insert(0, str(REPO / "benchmarks"))
 sys.path.insert(0, str(REPO / "tests"))
 from glance_throughput import ZONE, poses  # noqa: E402
 from haptic_bag.bag_reader import summarize  # noqa: E402
-from haptic_bringup.graph_spec import share_dir  # noqa: E402
 from haptic_bringup.processes import resolve_executable  # noqa: E402
 from haptic_msgs.action import ExecuteGlance  # noqa: E402
 from haptic_msgs.srv import PlaceObject  # noqa: E402
@@ -44,15 +43,7 @@ def run(glances, log_dir: Path, bag: Path | None) -> tuple[float, int]:
         if bag is not None:
             g.start("bag_recorder",
                     cmd=[str(resolve_executable("haptic_bag", "bag_record")), "-o", str(bag)])
-        g.start("haptic_sim", "haptic_sim", "sim_node",
-                params=[share_dir("haptic_sim") / "config/sim.yaml"],
-                parameters={"lockstep": True})
-        g.start("cartesian_impedance_controller", "haptic_glance_controller",
-                "cartesian_controller_node",
-                params=[share_dir("haptic_glance_controller")
-                        / "config/cartesian_impedance_controller.yaml"])
-        g.start("glance_controller", "haptic_glance_controller", "glance_node",
-                params=[share_dir("haptic_glance_controller") / "config/glance_controller.yaml"])
+        g.start_glance_stack()
         glance = g.action_client(ExecuteGlance, "execute_glance", timeout=30)
         place = g.client(PlaceObject, "sim/place_object", timeout=30)
         time.sleep(2.0)  # the controller sees joint states; the recorder finds the topics

@@ -76,6 +76,21 @@ class RosGraph:
         self.procs[name] = proc
         return proc
 
+    def start_glance_stack(self) -> None:
+        """The robot stack as `haptic_launch glance` runs it: sim (lockstep) + Cartesian
+        controller + glance controller, each with its package's YAML."""
+        from haptic_bringup.graph_spec import share_dir
+
+        self.start("haptic_sim", "haptic_sim", "sim_node",
+                   params=[share_dir("haptic_sim") / "config/sim.yaml"],
+                   parameters={"lockstep": True})
+        ctrl = share_dir("haptic_glance_controller") / "config"
+        self.start("cartesian_impedance_controller", "haptic_glance_controller",
+                   "cartesian_controller_node",
+                   params=[ctrl / "cartesian_impedance_controller.yaml"])
+        self.start("glance_controller", "haptic_glance_controller", "glance_node",
+                   params=[ctrl / "glance_controller.yaml"])
+
     def log(self, name: str) -> str:
         """What a node printed so far (for assertions and failure messages)."""
         return (self.log_dir / f"{name}.log").read_text(errors="replace")

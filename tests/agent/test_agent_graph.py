@@ -25,14 +25,7 @@ def _share(pkg: str, rel: str) -> str:
 @pytest.fixture
 def agent(ros_graph):
     g = ros_graph
-    g.start("haptic_sim", "haptic_sim", "sim_node",
-            params=[_share("haptic_sim", "config/sim.yaml")], parameters={"lockstep": True})
-    g.start("cartesian_impedance_controller", "haptic_glance_controller",
-            "cartesian_controller_node",
-            params=[_share("haptic_glance_controller",
-                           "config/cartesian_impedance_controller.yaml")])
-    g.start("glance_controller", "haptic_glance_controller", "glance_node",
-            params=[_share("haptic_glance_controller", "config/glance_controller.yaml")])
+    g.start_glance_stack()
     g.start("ham_agent", "ham_agent", "ham_agent_node",
             params=[_share("ham_agent", "config/ham_agent.yaml")])
     return g

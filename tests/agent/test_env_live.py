@@ -20,23 +20,9 @@ R = ExecuteGlance.Result
 CENTRE = np.zeros(2, np.float32)
 
 
-def _share(pkg: str, rel: str) -> str:
-    from haptic_bringup.graph_spec import share_dir
-
-    return str(share_dir(pkg) / rel)
-
-
 def start_stack(g) -> None:
-    """The three processes of test_glance_graph's `Stack` (the dataset's recording graph)."""
-    g.start("haptic_sim", "haptic_sim", "sim_node",
-            params=[_share("haptic_sim", "config/sim.yaml")],
-            parameters={"lockstep": True})
-    g.start("cartesian_impedance_controller", "haptic_glance_controller",
-            "cartesian_controller_node",
-            params=[_share("haptic_glance_controller",
-                           "config/cartesian_impedance_controller.yaml")])
-    g.start("glance_controller", "haptic_glance_controller", "glance_node",
-            params=[_share("haptic_glance_controller", "config/glance_controller.yaml")])
+    """The three processes of the dataset's recording graph."""
+    g.start_glance_stack()
 
 
 def _step(env, pose: np.ndarray):
@@ -108,7 +94,7 @@ def test_live_env_checks_and_glances_like_the_cached_one(ros_graph):
         env.close()  # idempotent
 
 
-def test_live_env_operator_placement_waits_for_the_confirm_service(ros_graph):
+def test_live_env_operator_placement_waits_for_the_confirm_service(ros_graph, capsys):
     start_stack(ros_graph)
     env = LiveHapticGlanceEnv(glances=1, placement="operator", domain_id=ros_graph.domain_id,
                               connect_timeout=30.0)
@@ -118,6 +104,12 @@ def test_live_env_operator_placement_waits_for_the_confirm_service(ros_graph):
             reset=env.reset(options={"object": "cuboid"})), daemon=True)
         thread.start()
         client = ros_graph.client(Trigger, "operator/confirm")
+        asked = ""  # confirm only once asked: a confirmation before the prompt is not one
+        deadline = time.monotonic() + 20
+        while "OPERATOR: place the cuboid" not in asked and time.monotonic() < deadline:
+            asked += capsys.readouterr().out
+            time.sleep(0.05)
+        assert "OPERATOR: place the cuboid" in asked
         assert thread.is_alive()  # waiting for the operator
         assert ros_graph.call(client, Trigger.Request()).success
         thread.join(timeout=10)

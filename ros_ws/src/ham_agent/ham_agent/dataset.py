@@ -246,12 +246,43 @@ def _content_hash(x, phi, pressure, outcome) -> str:
     return h.hexdigest()
 
 
-def assemble(parts: Path, spec: DatasetSpec, out: Path, metadata: Mapping[str, Any]) -> Path:
-    """Gather every part into one HDF5 file (atomically); raise if any row is missing."""
+def merge_parts(dirs: Sequence[Path], spec: DatasetSpec) -> dict[tuple[int, int], Path]:
+    """The part file of each recorded row across several parts directories (the shards of one
+    recording), for `assemble`. A row found in more than one directory must hold identical
+    arrays in every one (the first is used); a differing duplicate, or a part file that is not
+    a row of `spec`'s grid, raises DatasetError naming the files. Rows found in none are simply
+    absent from the result (`assemble` refuses to write an incomplete grid)."""
+    grid = {part_path(Path("."), *r).name: r for r in spec.rows()}
+    found: dict[tuple[int, int], Path] = {}
+    for d in map(Path, dirs):
+        for path in sorted(d.glob("o*_x*.npz")):
+            row = grid.get(path.name)
+            if row is None:
+                raise DatasetError(f"{path}: not a row of the grid {spec.shape}")
+            if row not in found:
+                found[row] = path
+                continue
+            a, b = load_row(found[row], spec), load_row(path, spec)
+            same = (a.obj, a.ix) == (b.obj, b.ix) and all(
+                np.array_equal(getattr(a, k), getattr(b, k)) for k in STORED)
+            if not same:
+                raise DatasetError(f"row object {row[0]} x index {row[1]} was recorded twice "
+                                   f"with different data: {found[row]} and {path}; keep one "
+                                   "of them")
+    return found
+
+
+def assemble(parts: Path | Mapping[tuple[int, int], Path], spec: DatasetSpec, out: Path,
+             metadata: Mapping[str, Any]) -> Path:
+    """Gather every part into one HDF5 file (atomically); raise if any row is missing.
+
+    `parts` is a parts directory, or a map (object, x index) -> part file (`merge_parts`)."""
     import h5py
 
     o, nx, nphi = spec.shape
-    missing = [p for p in spec.rows() if not part_path(parts, *p).is_file()]
+    files = dict(parts) if isinstance(parts, Mapping) else {
+        r: part_path(parts, *r) for r in spec.rows()}
+    missing = [p for p in spec.rows() if p not in files or not Path(files[p]).is_file()]
     if missing:
         raise DatasetError(f"{len(missing)} of {len(spec.rows())} rows not recorded yet "
                            f"(first: object {missing[0][0]}, x index {missing[0][1]})")
@@ -265,9 +296,9 @@ def assemble(parts: Path, spec: DatasetSpec, out: Path, metadata: Mapping[str, A
     }
     row_wall = 0.0
     for oi, ix in spec.rows():
-        row = load_row(part_path(parts, oi, ix), spec)
+        row = load_row(files[oi, ix], spec)
         if (row.obj, row.ix) != (oi, ix):
-            raise DatasetError(f"part {part_path(parts, oi, ix)} holds row {row.obj},{row.ix}")
+            raise DatasetError(f"part {files[oi, ix]} holds row {row.obj},{row.ix}")
         for k in STORED:
             arr[k][oi, ix] = getattr(row, k)
         row_wall += row.wall_time

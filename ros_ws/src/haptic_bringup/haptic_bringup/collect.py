@@ -1,6 +1,8 @@
 """`collect_dataset`: record the cached 41 x 41 x 4 haptic-glance dataset through the graph.
 
     collect_dataset --out data/haptic_glances.h5 [--workers 2]
+    collect_dataset --out data/haptic_glances.h5 --shard I/N [--workers 2]   # machine I of N
+    collect_dataset --merge DIR [DIR ...] --out data/haptic_glances.h5
 
 Starts `--workers` copies of the robot stack (graph `glance`: sim + Cartesian controller +
 glance controller), each in its own leased ROS_DOMAIN_ID with a `dataset_collector` node,
@@ -8,6 +10,14 @@ shares the grid's rows among them, shows one progress bar (rate, ETA), and assem
 part files into one HDF5 file with its metadata. Interrupted (Ctrl-C, SIGKILL, a crash), the
 same command continues from the rows already on disk (`<out>.parts/`). Logs of every process
 are in `<out>.parts/logs/`.
+
+On K machines: machine I of N (`--shard I/N`, 1 <= I <= N) records only rows I-1, I-1+N,
+I-1+2N, ... of the grid (`shard_rows`) into `<out>.shardIofN.parts/`, resumable the same way,
+and writes no HDF5. `--merge` takes the parts directories of all machines, checks that every
+row of the grid is there exactly once (or as identical copies) and that every directory was
+recorded for the same grid with the same code, configuration and versions (`provenance()`,
+kept in each directory's manifest.json), and assembles the same validated HDF5 a
+single-machine run writes. How-to: docs/dataset.md.
 """
 
 from __future__ import annotations
@@ -17,14 +27,23 @@ import datetime as dt
 import hashlib
 import json
 import os
+import re
 import signal
+import socket
 import subprocess
 import sys
 import threading
 import time
 from pathlib import Path
 
-from ham_agent.dataset import DatasetError, DatasetSpec, assemble, load_dataset, part_path
+from ham_agent.dataset import (
+    DatasetError,
+    DatasetSpec,
+    assemble,
+    load_dataset,
+    merge_parts,
+    part_path,
+)
 
 VERSION = "ham_agent collect_dataset 1"
 SOURCES = {  # files whose content defines the data (hashed into the metadata)
@@ -106,70 +125,270 @@ class Worker:
         self.lease.release()
 
 
+def parse_shard(text: str) -> tuple[int, int]:
+    """'2/3' -> (2, 3): machine 2 of 3. Strict: two decimal integers, 1 <= I <= N."""
+    m = re.fullmatch(r"([0-9]+)/([0-9]+)", text)
+    if not m:
+        raise DatasetError(f"--shard must be I/N (machine I of N, e.g. 1/3), got {text!r}")
+    i, n = int(m[1]), int(m[2])
+    if n < 1 or not 1 <= i <= n:
+        raise DatasetError(f"--shard {text}: need 1 <= I <= N (machines are numbered 1..N)")
+    return i, n
+
+
+def shard_rows(rows: list[tuple[int, int]], i: int, n: int) -> list[tuple[int, int]]:
+    """Machine i of n records every n-th row from row i - 1: each row in exactly one shard,
+    the shards' sizes within one row of each other and each shard spread over all objects
+    (whose glances differ in cost)."""
+    return rows[i - 1::n]
+
+
+def default_parts(out: Path, shard: tuple[int, int] | None) -> Path:
+    suffix = f".shard{shard[0]}of{shard[1]}.parts" if shard else ".parts"
+    return out.with_name(out.name + suffix)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="collect_dataset", description=__doc__.split("\n")[0])
     parser.add_argument("--out", default="data/haptic_glances.h5", help="HDF5 file to write")
-    parser.add_argument("--parts", default=None, help="part files (default: OUT.parts)")
+    parser.add_argument("--parts", default=None,
+                        help="part files (default: OUT.parts, with --shard OUT.shardIofN.parts)")
     parser.add_argument("--config", default=None, help="dataset YAML (default: installed)")
-    parser.add_argument("--workers", type=int, default=2, help="parallel robot stacks")
+    parser.add_argument("--workers", type=int, default=None,
+                        help="parallel robot stacks on this machine (default 2)")
+    parser.add_argument("--shard", default=None, metavar="I/N",
+                        help="record only machine I's share of the grid's rows, of N machines")
+    parser.add_argument("--merge", nargs="+", default=None, metavar="DIR",
+                        help="assemble OUT from the parts directories of several machines")
     parser.add_argument("--graph", default="glance", help="robot-stack graph to start")
     parser.add_argument("--timeout", type=float, default=90.0, help="s per service call")
     args = parser.parse_args(argv)
+    if args.merge is not None:
+        return _merge(args)
     out = Path(args.out)
-    parts = Path(args.parts) if args.parts else out.with_name(out.name + ".parts")
+    workers = 2 if args.workers is None else args.workers
     try:
         spec = DatasetSpec.load(args.config)
-        if args.workers < 1:
+        if workers < 1:
             raise DatasetError("--workers must be >= 1")
-        _check_manifest(parts, spec)
+        shard = parse_shard(args.shard) if args.shard is not None else None
+        rows = spec.rows()
+        if shard and shard[1] > len(rows):
+            raise DatasetError(f"--shard {args.shard}: the grid has {len(rows)} rows, so at "
+                               f"most {len(rows)} machines")
+        if shard:
+            rows = shard_rows(rows, *shard)
+        parts = Path(args.parts) if args.parts else default_parts(out, shard)
+        manifest = _check_manifest(parts, spec, shard, provenance())
     except (DatasetError, OSError) as exc:
         print(f"collect_dataset: error: {exc}", file=sys.stderr)
         return 2
-    todo = [r for r in spec.rows() if not part_path(parts, *r).is_file()]
+    todo = [r for r in rows if not part_path(parts, *r).is_file()]
     n_phi = len(spec.phi)
-    print(f"collect_dataset: {spec.size} glances ({' x '.join(map(str, spec.shape))}) in "
-          f"{spec.zone}; {len(spec.rows()) - len(todo)}/{len(spec.rows())} rows on disk "
+    share = f"shard {shard[0]}/{shard[1]}: {len(rows) * n_phi} of " if shard else ""
+    print(f"collect_dataset: {share}{spec.size} glances ({' x '.join(map(str, spec.shape))}) in "
+          f"{spec.zone}; {len(rows) - len(todo)}/{len(rows)} rows on disk "
           f"in {parts}", flush=True)
     t0 = time.monotonic()
     if todo:
-        code = _run_workers(todo, n_phi, args, parts)
+        code = _run_workers(todo, n_phi, args, workers, parts)
         if code:
             return code
     wall = time.monotonic() - t0
+    rate = len(todo) * n_phi / wall if todo and wall > 0 else 0.0
+    last_run = {"wall_s": round(wall, 1), "workers": workers, "glances": len(todo) * n_phi}
+    manifest = _update_manifest(parts, last_run=last_run, host=socket.gethostname(),
+                                finished=_now())
+    if shard:
+        print(f"collect_dataset: shard {shard[0]}/{shard[1]} complete, {len(rows)} rows in "
+              f"{parts}; this run {len(todo) * n_phi} glances in {wall:.0f} s "
+              f"({rate:.2f} glances/s). Copy it to one machine with the other shards' and run "
+              f"collect_dataset --merge DIR1 ... DIR{shard[1]} --out {out}", flush=True)
+        return 0
     try:
-        meta = _metadata(parts, wall, args.workers, len(todo) * n_phi)
+        meta = _metadata(manifest, _sim_info(parts), last_run)
         assemble(parts, spec, out, meta)
         ds = load_dataset(out, expect=spec)
     except DatasetError as exc:
         print(f"collect_dataset: error: {exc}", file=sys.stderr)
         return 1
-    rate = len(todo) * n_phi / wall if todo and wall > 0 else 0.0
     print(f"collect_dataset: wrote {out} ({out.stat().st_size / 1e6:.2f} MB, {ds.size} entries)"
           f"; this run {len(todo) * n_phi} glances in {wall:.0f} s ({rate:.2f} glances/s); "
           f"outcomes {ds.outcome_counts()}", flush=True)
     return 0
 
 
-def _check_manifest(parts: Path, spec: DatasetSpec) -> None:
-    """A parts directory belongs to one spec: resuming with another grid would mix data."""
+def _check_manifest(parts: Path, spec: DatasetSpec, shard: tuple[int, int] | None,
+                    prov: dict) -> dict:
+    """A parts directory belongs to one spec, one shard and one provenance: resuming with
+    another grid, another share of it, or other code/config/versions would mix data."""
     path = parts / "manifest.json"
+    want_shard = f"{shard[0]}/{shard[1]}" if shard else None
     if path.is_file():
-        have = json.loads(path.read_text()).get("fingerprint")
+        manifest = json.loads(path.read_text())
+        have = manifest.get("fingerprint")
         if have != spec.fingerprint():
             raise DatasetError(f"{parts} holds rows of another grid/object set "
                                f"({have} != {spec.fingerprint()}): use another --out or "
                                "delete it")
-        return
+        if manifest.get("shard") != want_shard:
+            raise DatasetError(f"{parts} was started for {_share(manifest.get('shard'))}, not "
+                               f"{_share(want_shard)}: use another --parts/--out or delete it")
+        if "provenance" not in manifest:  # made before provenance was kept: adopt this one
+            return _update_manifest(parts, provenance=prov)
+        diff = provenance_diff(manifest["provenance"], prov)
+        if diff:
+            raise DatasetError(f"{parts} was recorded with other code/config/versions than "
+                               f"this checkout has ({'; '.join(diff)}): resume with the same "
+                               "checkout, or use another --out / --parts")
+        return manifest
     parts.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps({"fingerprint": spec.fingerprint(), "spec": spec.__dict__,
-                                "started": _now()}, indent=1, default=list))
+    manifest = {"fingerprint": spec.fingerprint(), "spec": spec.__dict__, "shard": want_shard,
+                "provenance": prov, "started": _now(), "host": socket.gethostname()}
+    _write_json(path, manifest)
+    return json.loads(path.read_text())
 
 
-def _run_workers(todo, n_phi: int, args, parts: Path) -> int:
+def _share(shard: str | None) -> str:
+    return f"shard {shard}" if shard else "the whole grid"
+
+
+def _update_manifest(parts: Path, **fields) -> dict:
+    path = parts / "manifest.json"
+    manifest = {**json.loads(path.read_text()), **fields}
+    _write_json(path, manifest)
+    return manifest
+
+
+def _write_json(path: Path, obj: dict) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(obj, indent=1, default=list))
+    os.replace(tmp, path)
+
+
+def provenance_diff(a: dict, b: dict) -> list[str]:
+    """'key: A != B' for every provenance entry that differs (source files by their path)."""
+    out = []
+    for key in sorted(set(a) | set(b)):
+        va, vb = a.get(key), b.get(key)
+        if isinstance(va, dict) and isinstance(vb, dict):
+            out += [f"{f}: {va.get(f)} != {vb.get(f)}" for f in sorted(set(va) | set(vb))
+                    if va.get(f) != vb.get(f)]
+        elif va != vb:
+            out.append(f"{key}: {va} != {vb}")
+    return out
+
+
+def _sim_info(parts: Path) -> dict:
+    path = parts / "sim_info.json"
+    return json.loads(path.read_text()) if path.is_file() else {}
+
+
+def _merge(args) -> int:
+    """`--merge DIR ...`: one validated HDF5 from the parts directories of K machines."""
+    t0 = time.monotonic()
+    bad = [f"--{k}" for k in ("shard", "parts", "workers") if getattr(args, k) is not None]
+    if bad:
+        print(f"collect_dataset: error: --merge takes no {', '.join(bad)}", file=sys.stderr)
+        return 2
+    out, dirs = Path(args.out), [Path(d) for d in args.merge]
+    try:
+        spec = DatasetSpec.load(args.config)
+        seen = {}
+        for d in dirs:
+            if d.resolve() in seen:
+                raise DatasetError(f"{d} is given twice (as {seen[d.resolve()]})")
+            seen[d.resolve()] = d
+        manifests = []
+        for d in dirs:
+            path = d / "manifest.json"
+            if not path.is_file():
+                raise DatasetError(f"{d}: not a collect_dataset parts directory (no "
+                                   "manifest.json)")
+            manifests.append(json.loads(path.read_text()))
+    except (DatasetError, OSError, ValueError) as exc:
+        print(f"collect_dataset: error: {exc}", file=sys.stderr)
+        return 2
+    try:
+        prov, sim = _check_merge(dirs, manifests, spec)
+        files = merge_parts(dirs, spec)
+        _check_complete(files, spec, dirs, manifests)
+        wall = time.monotonic() - t0
+        meta = _metadata({"provenance": prov,
+                          "started": min((m["started"] for m in manifests if m.get("started")),
+                                         default=None)},
+                         sim, {"wall_s": round(wall, 1), "workers": 0, "glances": 0})
+        meta["merged_from"] = [
+            {"parts": d.name, "shard": m.get("shard"), "host": m.get("host"),
+             "rows": sum(1 for f in files.values() if f.parent == d),
+             "started": m.get("started"), "last_run": m.get("last_run")}
+            for d, m in zip(dirs, manifests, strict=True)]
+        assemble(files, spec, out, meta)
+        ds = load_dataset(out, expect=spec)
+    except DatasetError as exc:
+        print(f"collect_dataset: error: {exc}", file=sys.stderr)
+        return 1
+    print(f"collect_dataset: merged {len(dirs)} parts directories ({len(files)} rows) into "
+          f"{out} ({out.stat().st_size / 1e6:.2f} MB, {ds.size} entries); outcomes "
+          f"{ds.outcome_counts()}", flush=True)
+    return 0
+
+
+def _check_merge(dirs: list[Path], manifests: list[dict], spec: DatasetSpec
+                 ) -> tuple[dict, dict]:
+    """Every directory recorded for `spec`'s grid with one provenance and one simulator
+    setup; returns those two."""
+    for d, m in zip(dirs, manifests, strict=True):
+        if m.get("fingerprint") != spec.fingerprint():
+            raise DatasetError(f"{d} holds rows of another grid/object set than the merge's "
+                               f"({m.get('fingerprint')} != {spec.fingerprint()}): pass the "
+                               "--config it was recorded with")
+        if "provenance" not in m:
+            raise DatasetError(f"{d}/manifest.json records no provenance (made by an older "
+                               "collect_dataset): cannot check it matches the other parts")
+    ref, ref_dir = manifests[0]["provenance"], dirs[0]
+    for d, m in zip(dirs[1:], manifests[1:], strict=True):
+        diff = provenance_diff(ref, m["provenance"])
+        if diff:
+            raise DatasetError(f"{d} was recorded with other code/config/versions than "
+                               f"{ref_dir} ({'; '.join(diff)}; see manifest.json): record "
+                               "every shard from the same commit and environment")
+    # the simulator's description is a path on its machine; its content is in source_sha256
+    sims = [(d, s, {**s, "description": Path(s.get("description", "")).name})
+            for d, s in ((d, _sim_info(d)) for d in dirs) if s]
+    for d, _, s in sims[1:]:
+        diff = provenance_diff(sims[0][2], s)
+        if diff:
+            raise DatasetError(f"{d}/sim_info.json differs from {sims[0][0]}/sim_info.json "
+                               f"({'; '.join(diff)}): the machines ran different setups")
+    return ref, (sims[0][1] if sims else {})
+
+
+def _check_complete(files: dict, spec: DatasetSpec, dirs: list[Path], manifests: list[dict]
+                    ) -> None:
+    missing = [r for r in spec.rows() if r not in files]
+    if not missing:
+        return
+    o, ix = missing[0]
+    where = ""
+    shards = {m.get("shard"): d for d, m in zip(dirs, manifests, strict=True) if m.get("shard")}
+    if shards:  # name the shard that should have recorded it (of the first N given)
+        n = int(next(iter(shards)).split("/")[1])
+        i = spec.rows().index(missing[0]) % n + 1
+        d = shards.get(f"{i}/{n}")
+        where = f"; it belongs to shard {i}/{n}, " + (
+            f"whose parts directory {d} is not finished: rerun collect_dataset --shard {i}/{n}"
+            if d else "whose parts directory was not given")
+    raise DatasetError(f"{len(missing)} of {len(spec.rows())} rows are in none of the parts "
+                       f"directories (first: object {o} '{spec.objects[o]}', x index {ix} = "
+                       f"{spec.x[ix]:+.3f}){where}")
+
+
+def _run_workers(todo, n_phi: int, args, workers: int, parts: Path) -> int:
     from tqdm import tqdm
 
-    n = min(args.workers, len(todo))
-    workers: list[Worker] = []
+    n = min(workers, len(todo))
+    stacks: list[Worker] = []
     stop_reason: list[str] = []
 
     def on_signal(signum, _frame) -> None:
@@ -178,12 +397,12 @@ def _run_workers(todo, n_phi: int, args, parts: Path) -> int:
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         for k in range(n):
-            workers.append(Worker(k, todo[k::n], args, parts))
+            stacks.append(Worker(k, todo[k::n], args, parts))
         bar = tqdm(total=len(todo) * n_phi, unit="glance", smoothing=0.05, dynamic_ncols=True)
         while not stop_reason:
-            bar.update(sum(w.done for w in workers) - bar.n)
-            codes = [w.proc.poll() for w in workers]
-            failed = [w for w, c in zip(workers, codes, strict=True) if c not in (None, 0)]
+            bar.update(sum(w.done for w in stacks) - bar.n)
+            codes = [w.proc.poll() for w in stacks]
+            failed = [w for w, c in zip(stacks, codes, strict=True) if c not in (None, 0)]
             if failed:
                 w = failed[0]
                 tail = w.log_path.read_text()[-2000:] if w.log_path.exists() else ""
@@ -202,21 +421,19 @@ def _run_workers(todo, n_phi: int, args, parts: Path) -> int:
             return 130
         return 0
     finally:
-        for w in workers:
+        for w in stacks:
             w.stop()
         for s, h in old.items():
             signal.signal(s, h)
 
 
-def _metadata(parts: Path, wall: float, workers: int, glances: int) -> dict:
-    info_path = parts / "sim_info.json"
-    manifest = json.loads((parts / "manifest.json").read_text())
-    return {**provenance(), "created": _now(), "started": manifest.get("started"),
-            "simulator": json.loads(info_path.read_text()) if info_path.is_file() else {},
+def _metadata(manifest: dict, simulator: dict, last_run: dict) -> dict:
+    return {**manifest["provenance"], "created": _now(), "started": manifest.get("started"),
+            "simulator": simulator,
             "recorded_through": "execute_glance service of the ROS 2 graph "
                                 "(glance controller -> Cartesian controller -> haptic_sim)",
             "failed_glances": "stored with their outcome and an all-zero pressure image",
-            "last_run": {"wall_s": round(wall, 1), "workers": workers, "glances": glances}}
+            "last_run": last_run}
 
 
 def _now() -> str:

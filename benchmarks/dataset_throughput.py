@@ -16,6 +16,7 @@ Run: .venv/bin/python benchmarks/dataset_throughput.py [--x-count 2 --phi-count 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import shutil
@@ -32,6 +33,7 @@ if "haptic_bringup" not in os.environ.get("AMENT_PREFIX_PATH", ""):  # re-exec i
 
 import numpy as np  # noqa: E402
 from ham_agent.dataset import DatasetSpec, load_dataset, load_row  # noqa: E402
+from haptic_bringup.collect import provenance_diff  # noqa: E402
 from haptic_bringup.processes import resolve_executable  # noqa: E402
 
 
@@ -68,7 +70,9 @@ def record(cfg: Path, out: Path, workers: int) -> dict:
         starts.append(path.stat().st_mtime - row.wall_time)
     window = max(ends) - min(starts)
     ds = load_dataset(out, expect=spec)
-    return {"workers": workers, "glances": ds.size, "wall_s": wall, "window_s": window,
+    prov = json.loads((parts / "manifest.json").read_text())["provenance"]
+    return {"provenance": prov, "workers": workers, "glances": ds.size, "wall_s": wall,
+            "window_s": window,
             "startup_s": max(wall - window, 0.0), "gps": ds.size / window,
             "outcome": ds.outcome, "counts": ds.outcome_counts(),
             "line": run.stdout.strip().splitlines()[-1]}
@@ -109,10 +113,14 @@ def main() -> int:
               f"{r['window_s']:8.1f} {r['gps']:9.3f} {r['full_min']:8.1f}  {r['counts']}")
     w1, w2 = runs
     same = int((w1["outcome"] == w2["outcome"]).sum())
+    diff = provenance_diff(w1["provenance"], w2["provenance"])
+    if diff:  # someone edited the code or config between the runs: not the same glances
+        print(f"WARNING: the two runs were recorded with different code/config: {'; '.join(diff)}")
     print(f"RESULT workers1_glances_per_s={w1['gps']:.3g} workers2_glances_per_s={w2['gps']:.3g} "
           f"ratio={w2['gps'] / w1['gps']:.3g} projected_full_min_w1={w1['full_min']:.3g} "
           f"projected_full_min_w2={w2['full_min']:.3g} glances={w1['glances']} "
-          f"same_outcome={same} cpus={os.cpu_count()} loadavg_before={load:.2f}")
+          f"same_outcome={same} same_provenance={int(not diff)} cpus={os.cpu_count()} "
+          f"loadavg_before={load:.2f}")
     return 0
 
 

@@ -40,7 +40,13 @@ class GlanceTable:
         self.objects = ds.objects
         flat = torch.from_numpy(ds.pressure.reshape(*ds.pressure.shape[:3], -1).copy())
         self.table = normalise_pressure(flat.float())  # (O, X, P, 256)
+        self.flat = self.table.reshape(-1, self.table.shape[-1])  # (O * X * P, 256), a view
         self.success = torch.from_numpy(ds.outcome == 0)
+        # the same arithmetic as `indices`, on both pose columns at once (`lookup`)
+        self._origin = torch.tensor([self.x0, self.p0], dtype=torch.float32)
+        self._step = torch.tensor([self.dx, self.dp], dtype=torch.float32)
+        self._top = torch.tensor([self.nx - 1, self.np_ - 1])
+        self._stride = torch.tensor([self.np_, 1])
 
     @property
     def classes(self) -> int:
@@ -55,4 +61,12 @@ class GlanceTable:
     def __call__(self, labels: torch.Tensor, x: torch.Tensor, phi_n: torch.Tensor) -> torch.Tensor:
         """Pressure vectors (B, 256) for objects `labels` (B,) at poses x, phi_n (B,)."""
         ix, ip = self.indices(x, phi_n)
-        return self.table[labels, ix, ip]
+        return self.flat.index_select(0, (labels * self.nx + ix) * self.np_ + ip)
+
+    def lookup(self, labels: torch.Tensor, pose: torch.Tensor) -> torch.Tensor:
+        """`self(labels, pose[:, 0], pose[:, 1])` in fewer ops (the trainer's sensor): the
+        same float32 rounding onto the grid, one gather from the flat table."""
+        idx = torch.round((pose - self._origin) / self._step).long()
+        idx = torch.minimum(idx.clamp_(min=0), self._top)
+        flat = (idx * self._stride).sum(-1).add_(labels * (self.nx * self.np_))
+        return self.flat.index_select(0, flat)

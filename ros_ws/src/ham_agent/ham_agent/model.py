@@ -26,6 +26,10 @@ from torch.nn import functional as F
 
 SENSOR = 256  # 16 x 16 taxels
 _HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
+# training rollouts (HAM.rollout): which glances the classification gradient flows through
+GRADIENT_MODES = ("full", "last_glance")
+# the dtype of the big matmuls (glimpse fc_2 and the LSTM gates) in a rollout
+MATMUL_DTYPES = {"float32": torch.float32, "bfloat16": torch.bfloat16}
 
 
 @dataclass(frozen=True)
@@ -218,6 +222,115 @@ class HAM(nn.Module):
         lpg = torch.stack(by_glance, dim=1) if every_glance else final[:, None]
         return Episode(final, lpg, torch.stack(log_pi, 1), torch.stack(baselines, 1),
                        torch.stack(poses, 1))
+
+    # ------------------------------------------------------------ the training rollout
+    def rollout(self, sensor: Sensor, labels: torch.Tensor, glances: int, *,
+                random_policy: bool = False, generator: torch.Generator | None = None,
+                gradient: str = "full", matmul: str = "float32", every_glance: bool = False,
+                noise: torch.Tensor | None = None) -> Episode:
+        """`forward`'s sampled episode (the same distribution, the same draws from
+        `generator`), written for speed: the location and baseline heads run once on all
+        glances' (detached) states after the loop, the LSTM's two matmuls are one, and
+        `matmul="bfloat16"` runs the glimpse net's fc_2 and the LSTM gates in bfloat16
+        (AMX; float32 weights, state and gradients).
+
+        gradient="full": the classification gradient flows back through every glance.
+        gradient="last_glance" (the predecessor's): only through the last glance; the LSTM
+        state that earlier glances left is an input (detached, earlier glances run without
+        autograd). The location and baseline nets read detached states in both modes, so
+        their REINFORCE and MSE gradients cover every glance either way.
+
+        `noise` (T, B, 2), optional: the standard-normal (learned policy) or uniform [0, 1)
+        (random policy) draws to use instead of drawing from `generator`.
+        """
+        if gradient not in GRADIENT_MODES:
+            raise ValueError(f"gradient must be one of {GRADIENT_MODES}, got {gradient!r}")
+        if matmul not in MATMUL_DTYPES:
+            raise ValueError(f"matmul must be one of {tuple(MATMUL_DTYPES)}, got {matmul!r}")
+        c, gl, core, loc = self.config, self.glimpse, self.core, self.location
+        resample = c.out_of_range == "resample" and not random_policy
+        if noise is not None and (resample or noise.shape != (glances, labels.shape[0], 2)):
+            raise ValueError("noise must be (glances, batch, 2) and out_of_range clip")
+        dt = MATMUL_DTYPES[matmul]
+        low = dt != torch.float32
+        grad = torch.is_grad_enabled()
+        n_h, b = c.core_hidden, labels.shape[0]
+        wp, bp, w1, b1 = gl.fc_p.weight, gl.fc_p.bias, gl.fc_1.weight, gl.fc_1.bias
+        w2, b2 = gl.fc_2.weight, gl.fc_2.bias
+        wc = torch.cat([core.weight_ih, core.weight_hh], 1)  # (4H, G + H): one matmul
+        bc = core.bias_ih + core.bias_hh
+        # the glimpse net's first layers gain from bfloat16 only in large batches (measured
+        # on this CPU: slower at 64 rows, 2-4x faster at 640 and more)
+        low_in = low and b >= 256
+        if low:
+            w2, b2, wc, bc = w2.to(dt), b2.to(dt), wc.to(dt), bc.to(dt)
+        if low_in:
+            wp, bp, w1, b1 = wp.to(dt), bp.to(dt), w1.to(dt), b1.to(dt)
+        if noise is None and not resample and (2 * b) % 16 == 0:
+            # all glances' draws at once: the same numbers as one (B, 2) draw per glance
+            # (torch's CPU normal fills blocks of 16 values, so this holds for B % 8 == 0)
+            shape = (glances, b, 2)
+            noise = (torch.rand(shape, generator=generator) if random_policy
+                     else torch.randn(shape, generator=generator))
+        h = torch.zeros(b, n_h)
+        cell = torch.zeros(b, n_h)
+        states, poses, by_glance = [], [], []
+        for t in range(glances):
+            with torch.no_grad():  # the pose: sampled from a detached state, never a path
+                hd = h.detach()
+                states.append(hd)
+                if random_policy:
+                    u = noise[t] if noise is not None else torch.rand((b, 2),
+                                                                      generator=generator)
+                    pose = u * 2.0 - 1.0
+                else:
+                    mean = torch.tanh(F.linear(hd, loc.mean.weight, loc.mean.bias))
+                    std = (torch.sigmoid(F.linear(hd, loc.std_head.weight, loc.std_head.bias)
+                                         ).clamp_min(1e-3) if loc.std_head is not None
+                           else float(loc.fixed_std))
+                    eps = noise[t] if noise is not None else torch.randn(mean.shape,
+                                                                         generator=generator)
+                    pose = mean + std * eps
+                    if resample:
+                        for _ in range(c.resample_tries):
+                            bad = pose.abs() > 1.0
+                            if not bad.any():
+                                break
+                            fresh = mean + std * torch.randn(mean.shape, generator=generator)
+                            pose = torch.where(bad, fresh, pose)
+                    pose = pose.clamp(-1.0, 1.0)
+            poses.append(pose)
+            pressure = sensor(labels, pose)
+            with torch.set_grad_enabled(grad and (gradient == "full" or t == glances - 1)):
+                if low_in:
+                    pressure = pressure.to(dt)
+                lo = F.relu(F.linear(pose, gl.fc_l.weight, gl.fc_l.bias))
+                g = torch.cat([F.relu(F.linear(pressure, wp, bp)),
+                               lo.to(dt) if low_in else lo], -1)
+                g = F.relu(F.linear(g, w1, b1))
+                if low and not low_in:
+                    g = g.to(dt)
+                g = F.relu(F.linear(g, w2, b2))
+                gates = F.linear(torch.cat([g, h.to(dt) if low else h], -1), wc, bc)
+                if low:
+                    gates = gates.float()
+                sig = torch.sigmoid(gates)  # gate order i, f, g, o (nn.LSTMCell's)
+                cell = torch.addcmul(sig[:, n_h:2 * n_h] * cell, sig[:, :n_h],
+                                     torch.tanh(gates[:, 2 * n_h:3 * n_h]))
+                h = sig[:, 3 * n_h:] * torch.tanh(cell)
+                if every_glance:
+                    by_glance.append(self.classify(h))
+        final = by_glance[-1] if every_glance else self.classify(h)
+        lpg = torch.stack(by_glance, dim=1) if every_glance else final[:, None]
+        hs, ps = torch.stack(states), torch.stack(poses)  # (T, B, H), (T, B, 2)
+        baselines = self.baseline(hs).squeeze(-1).t()
+        if random_policy:
+            log_pi = torch.zeros(b, glances)
+        else:
+            mean, std = loc(hs)
+            log_pi = (-0.5 * ((ps - mean) / std) ** 2 - torch.log(std)
+                      - _HALF_LOG_2PI).sum(-1).t()
+        return Episode(final, lpg, log_pi, baselines, ps.transpose(0, 1))
 
 
 @dataclass

@@ -28,7 +28,7 @@ import yaml
 from .checkpoint import save_checkpoint
 from .dataset import DatasetError, GlanceDataset, load_dataset
 from .lookup import GlanceTable
-from .model import HAM, HamConfig, ham_loss
+from .model import GRADIENT_MODES, HAM, MATMUL_DTYPES, HamConfig, ham_loss
 from .paths import default_dataset_path, default_models_dir, share_path
 
 
@@ -50,6 +50,8 @@ class TrainConfig:
     eval_every: int = 250
     eval_batches: int = 100
     threads: int = 1
+    gradient: str = "full"
+    matmul: str = "float32"
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -63,6 +65,12 @@ class TrainConfig:
         if self.loss_reduction not in ("sum", "mean"):
             raise ValueError(f"training.loss_reduction must be sum or mean, "
                              f"got {self.loss_reduction!r}")
+        if self.gradient not in GRADIENT_MODES:
+            raise ValueError(f"training.gradient must be {' or '.join(GRADIENT_MODES)}, "
+                             f"got {self.gradient!r}")
+        if self.matmul not in MATMUL_DTYPES:
+            raise ValueError(f"training.matmul must be {' or '.join(MATMUL_DTYPES)}, "
+                             f"got {self.matmul!r}")
         if not (self.lr > 0 and math.isfinite(self.lr)):
             raise ValueError(f"training.lr must be > 0, got {self.lr}")
 
@@ -117,13 +125,13 @@ class Trainer:
         if tc.optimizer == "sgd":
             self.opt = torch.optim.SGD(params, lr=tc.lr, momentum=tc.momentum, nesterov=True)
         elif tc.optimizer == "adam":
-            self.opt = torch.optim.Adam(params, lr=tc.lr)
+            self.opt = torch.optim.Adam(params, lr=tc.lr, fused=True)  # one kernel, not ~20
         else:
             self.opt = torch.optim.RMSprop(params, lr=tc.lr)
         self.step_count = 0
 
     def sensor(self, labels: torch.Tensor, pose: torch.Tensor) -> torch.Tensor:
-        return self.table(labels, pose[:, 0], pose[:, 1])
+        return self.table.lookup(labels, pose)
 
     def lr(self) -> float:
         tc = self.tc
@@ -138,8 +146,8 @@ class Trainer:
         sensor = self.sensor
         if self.source is not None:
             labels, sensor = self.source.begin(labels), self.source
-        ep = model(sensor, labels, tc.glances, random_policy=tc.random_policy,
-                   generator=self.gen)
+        ep = model.rollout(sensor, labels, tc.glances, random_policy=tc.random_policy,
+                           generator=self.gen, gradient=tc.gradient, matmul=tc.matmul)
         losses = ham_loss(ep, labels, random_policy=tc.random_policy,
                           reinforce_weight=tc.reinforce_weight,
                           baseline_weight=tc.baseline_weight, reduction=tc.loss_reduction)
@@ -150,32 +158,52 @@ class Trainer:
         return {"loss": losses.total.item(), "nll": losses.nll.item(),
                 "reward": losses.reward.item()}
 
-    def evaluate(self, batches: int | None = None, seed: int = 12345) -> dict[str, Any]:
+    def evaluate(self, batches: int | None = None, seed: int = 12345,
+                 matmul: str = "float32") -> dict[str, Any]:
         return evaluate_policy(self.model, self.table, self.tc.glances, self.tc.random_policy,
-                               self.tc.batch_size, batches or self.tc.eval_batches, seed)
+                               self.tc.batch_size, batches or self.tc.eval_batches, seed,
+                               matmul=matmul)
 
 
 @torch.inference_mode()
 def evaluate_policy(model: HAM, table: GlanceTable, glances: int, random_policy: bool,
-                    batch_size: int = 64, batches: int = 100,
-                    seed: int = 12345) -> dict[str, Any]:
+                    batch_size: int = 64, batches: int = 100, seed: int = 12345,
+                    matmul: str = "float32") -> dict[str, Any]:
     """Accuracy over `batches` balanced batches (every object batch_size / classes times),
     after each glance (the last is the model's answer); its own seed, so evaluations during
-    training are comparable."""
+    training are comparable.
+
+    The batches run as one batch of batches x batch_size episodes, with each episode's draws
+    those it gets batch by batch (the same numbers; `resample` poses, whose draws depend on
+    the poses, and batch sizes that are not a multiple of 8 still go batch by batch).
+    `matmul="bfloat16"` evaluates with the rollout's bfloat16 matmuls (faster, not exactly
+    the float32 model the agent runs)."""
     model.eval()
     gen = torch.Generator().manual_seed(seed)
     n_cls = table.classes
     labels = torch.arange(n_cls).repeat_interleave(max(1, batch_size // n_cls))
-    sensor = lambda lab, pose: table(lab, pose[:, 0], pose[:, 1])  # noqa: E731
+    b = labels.shape[0]
+    sensor = table.lookup
+    if (random_policy or model.config.out_of_range == "clip") and b % 8 == 0:
+        draw = torch.rand if random_policy else torch.randn
+        noise = draw((batches, glances, b, 2), generator=gen).transpose(0, 1)
+        all_labels = labels.repeat(batches)
+        ep = model.rollout(sensor, all_labels, glances, random_policy=random_policy,
+                           every_glance=True, matmul=matmul,
+                           noise=noise.reshape(glances, batches * b, 2))
+        runs = [(all_labels, ep.log_probs_by_glance)]
+    else:
+        runs = [(labels, model.rollout(sensor, labels, glances, random_policy=random_policy,
+                                       generator=gen, every_glance=True,
+                                       matmul=matmul).log_probs_by_glance)
+                for _ in range(batches)]
     correct = torch.zeros(glances)
     per_class = torch.zeros(n_cls)
-    for _ in range(batches):
-        ep = model(sensor, labels, glances, random_policy=random_policy, generator=gen,
-                   every_glance=True)
-        hit = ep.log_probs_by_glance.argmax(-1) == labels[:, None]  # (B, T)
+    for lab, lpg in runs:
+        hit = lpg.argmax(-1) == lab[:, None]  # (B, T)
         correct += hit.float().sum(0)
-        per_class.index_add_(0, labels, hit[:, -1].float())
-    total = batches * labels.shape[0]
+        per_class.index_add_(0, lab, hit[:, -1].float())
+    total = batches * b
     by_glance = (correct / total).tolist()
     return {"accuracy": by_glance[-1], "accuracy_by_glance": by_glance,
             "accuracy_per_object": (per_class / (total / n_cls)).tolist(), "episodes": total}
@@ -201,8 +229,11 @@ def train(ds: GlanceDataset, model_cfg: HamConfig, tc: TrainConfig, out: Path | 
         running = 0.98 * running + 0.02 * stats["reward"] if s > 1 else stats["reward"]
         bar.update(1)
         if s % tc.eval_every == 0 or s == tc.steps:
-            ev = trainer.evaluate()
-            curve.append({"step": s, **ev, "lr": trainer.lr(), "loss": stats["loss"],
+            # the learning curve in the training's matmul dtype, the final model in float32
+            # (what the agent runs and ham_eval reports)
+            mm = "float32" if s == tc.steps else tc.matmul
+            ev = trainer.evaluate(matmul=mm)
+            curve.append({"step": s, **ev, "matmul": mm, "lr": trainer.lr(), "loss": stats["loss"],
                           "train_reward": running, "wall_s": time.perf_counter() - t0})
             bar.set_postfix(acc=f"{ev['accuracy']:.3f}", lr=f"{trainer.lr():.1e}")
     bar.close()
@@ -253,6 +284,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, default=None)
     parser.add_argument("--seed", type=int, default=None)
     parser.add_argument("--random-policy", action="store_true", default=None)
+    parser.add_argument("--gradient", choices=GRADIENT_MODES, default=None,
+                        help="training.gradient: full | last_glance (default: ham.yaml)")
+    parser.add_argument("--matmul", choices=tuple(MATMUL_DTYPES), default=None,
+                        help="training.matmul: float32 | bfloat16 (default: ham.yaml)")
     parser.add_argument("--all", action="store_true",
                         help="train 1..10 glances with the learned and the random policy")
     parser.add_argument("--out", default=None,
@@ -269,7 +304,8 @@ def main(argv: list[str] | None = None) -> int:
         jobs = ([(n, r) for r in (False, True) for n in range(1, 11)] if args.all
                 else [(args.glances, args.random_policy)])
         tcs = [TrainConfig.from_config(cfg, glances=n, steps=args.steps, seed=args.seed,
-                                       random_policy=r) for n, r in jobs]
+                                       random_policy=r, gradient=args.gradient,
+                                       matmul=args.matmul) for n, r in jobs]
     except (DatasetError, ValueError, OSError) as exc:
         print(f"ham_train: error: {exc}", file=sys.stderr)
         return 2

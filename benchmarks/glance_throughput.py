@@ -2,10 +2,11 @@
 
   graph  sim_node (lockstep) + cartesian_controller_node + glance_node as separate processes,
          glances requested as execute_glance action goals (what the collector and agent do)
-  bare   the same simulator, controller and state machine ticked in one plain Python loop
-         (haptic_glance_controller.plain_loop), no ROS
-Same poses on the same objects in both; prints the outcome and peak pad force per glance.
-ratio = graph glances/s / bare glances/s.
+  bare   the same simulator, control core (trajectory, IK, deviation and force stops) and
+         state machine ticked in one plain Python loop (haptic_glance_controller.plain_loop),
+         no ROS: the algorithm the graph runs, so the ratio shows only the graph's cost
+Same poses on the same objects in both; prints the outcome, peak pad force and sim time per
+glance. ratio = graph glances/s / bare glances/s; ms_per_cycle = wall per 8 ms control cycle.
 
 Run: .venv/bin/python benchmarks/glance_throughput.py   (needs `make build`)
 """
@@ -28,7 +29,7 @@ import numpy as np  # noqa: E402
 from haptic_description.kinematics import Kinematics  # noqa: E402
 from haptic_glance_controller.glance_machine import GlanceMachine, Outcome  # noqa: E402
 from haptic_glance_controller.impedance_control import CartesianImpedanceController  # noqa: E402
-from haptic_glance_controller.plain_loop import run_glance  # noqa: E402
+from haptic_glance_controller.plain_loop import PERIOD, run_glance  # noqa: E402
 from haptic_msgs.action import ExecuteGlance  # noqa: E402
 from haptic_msgs.srv import PlaceObject  # noqa: E402
 from haptic_sim.simulator import HapticSimulator  # noqa: E402
@@ -47,7 +48,8 @@ def poses(n: int) -> list[tuple[str, float, float]]:
             for i in range(n)]
 
 
-def bare(glances: list[tuple[str, float, float]]) -> tuple[float, list[tuple[str, float]]]:
+def bare(glances: list[tuple[str, float, float]]
+         ) -> tuple[float, list[tuple[str, float, float]]]:
     sim = HapticSimulator()
     kin = Kinematics.from_description()
     ctrl = CartesianImpedanceController(kin)
@@ -57,12 +59,16 @@ def bare(glances: list[tuple[str, float, float]]) -> tuple[float, list[tuple[str
     for obj, x, phi in glances:
         sim.place_object(obj, ZONE)
         r = run_glance(sim, ctrl, machine, ZONE, x, phi)
-        out.append((Outcome(r.result.outcome).name, r.result.peak_force))
+        out.append((Outcome(r.result.outcome).name, r.result.peak_force, r.sim_time))
     return time.perf_counter() - t0, out
 
 
+def _s(d) -> float:
+    return d.sec + d.nanosec * 1e-9
+
+
 def graph(glances: list[tuple[str, float, float]], log_dir: Path
-          ) -> tuple[float, list[tuple[str, float]]]:
+          ) -> tuple[float, list[tuple[str, float, float]]]:
     g = RosGraph(log_dir)
     try:
         g.start_glance_stack()
@@ -75,7 +81,8 @@ def graph(glances: list[tuple[str, float, float]], log_dir: Path
             assert g.call(place, PlaceObject.Request(object=obj, zone=ZONE)).success
             res, _ = g.run_action(glance, ExecuteGlance.Goal(zone=ZONE, x=x, phi=phi),
                                   timeout=120)
-            out.append((Outcome(res.outcome).name, res.peak_force))
+            sim_s = _s(res.to_pos_duration) + _s(res.go_down_duration) + _s(res.go_up_duration)
+            out.append((Outcome(res.outcome).name, res.peak_force, sim_s))
         return time.perf_counter() - t0, out
     finally:
         g.close()
@@ -88,18 +95,25 @@ def main() -> int:
     glances = poses(args.glances)
     t_bare, r_bare = bare(glances)
     t_graph, r_graph = graph(glances, Path("/tmp/haptic_glance_bench_glance"))
-    print(f"{'object':14} {'x':>6} {'phi/pi':>7}  {'graph':>10} {'peak N':>7}  "
-          f"{'bare':>10} {'peak N':>7}")
-    for (obj, x, phi), (og, fg), (ob, fb) in zip(glances, r_graph, r_bare, strict=True):
-        print(f"{obj:14} {x:+6.2f} {phi / math.pi:+7.3f}  {og:>10} {fg:7.2f}  {ob:>10} {fb:7.2f}")
+    print(f"{'object':14} {'x':>6} {'phi/pi':>7}  {'graph':>10} {'peak N':>7} {'sim s':>6}  "
+          f"{'bare':>10} {'peak N':>7} {'sim s':>6}")
+    for (obj, x, phi), (og, fg, sg), (ob, fb, sb) in zip(glances, r_graph, r_bare, strict=True):
+        print(f"{obj:14} {x:+6.2f} {phi / math.pi:+7.3f}  {og:>10} {fg:7.2f} {sg:6.2f}  "
+              f"{ob:>10} {fb:7.2f} {sb:6.2f}")
     gps_graph, gps_bare = len(glances) / t_graph, len(glances) / t_bare
-    ok = [f for o, f in r_graph if o == "SUCCESS"]
+    ok = [f for o, f, _ in r_graph if o == "SUCCESS"]
+    ok_bare = [f for o, f, _ in r_bare if o == "SUCCESS"]
     same = sum(a[0] == b[0] for a, b in zip(r_graph, r_bare, strict=True))
+    cycles = sum(s for *_, s in r_graph) / PERIOD
     print(f"RESULT graph_glances_per_s={gps_graph:.3g} bare_glances_per_s={gps_bare:.3g} "
           f"ratio={gps_graph / gps_bare:.3g} glances={len(glances)} "
-          f"success={len(ok)} same_outcome_as_bare={same} "
+          f"sim_s_per_glance={cycles * PERIOD / len(glances):.3g} "
+          f"graph_ms_per_cycle={t_graph / cycles * 1e3:.3g} "
+          f"bare_ms_per_cycle={t_bare / (sum(s for *_, s in r_bare) / PERIOD) * 1e3:.3g} "
+          f"success={len(ok)} success_bare={len(ok_bare)} same_outcome_as_bare={same} "
           f"peak_force_success_median={np.median(ok) if ok else float('nan'):.3g} "
-          f"peak_force_max={max(f for _, f in r_graph):.3g}")
+          f"peak_force_max={max(f for _, f, _ in r_graph):.3g} "
+          f"peak_force_max_bare={max(f for _, f, _ in r_bare):.3g}")
     return 0
 
 

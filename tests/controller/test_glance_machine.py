@@ -105,6 +105,7 @@ def test_to_pos_timeout_with_fake_time(machine: GlanceMachine) -> None:
 
 
 def test_go_down_timeout_then_up_and_stale_reached_ignored(machine: GlanceMachine) -> None:
+    machine = GlanceMachine({"stall_time": 60.0}, machine.zones)  # the timeout comes first
     p = machine.params
     f = np.array([0.0, 0.0, -3.8])
     machine.start("zone_1", 0.0, 0.0, now=0.0)
@@ -143,7 +144,7 @@ def enter_go_down(machine: GlanceMachine, f: np.ndarray) -> float:
     return 1.0 + machine.params.settle_time
 
 
-@pytest.mark.parametrize("kind", ["tactile", "force", "deviation", "error", "bottom"])
+@pytest.mark.parametrize("kind", ["tactile", "force", "deviation", "error", "bottom", "stall"])
 def test_go_down_events(machine: GlanceMachine, kind: str) -> None:
     f_free = np.array([0.1, -0.2, -3.8])  # the tool weight in the sensor frame
     t = enter_go_down(machine, f_free)
@@ -165,6 +166,20 @@ def test_go_down_events(machine: GlanceMachine, kind: str) -> None:
         a = machine.on_tick(t, CS.ERROR, 0.0, f_free)
         assert machine.phase == Phase.FAILED and a.result.outcome == Outcome.ERROR
         return
+    elif kind == "stall":
+        # The slow motion is planned to end at min_height; the arm never gets there (a pad
+        # resting on a slope) and nothing fires: STALLED stall_time after its planned end.
+        t = max(t, machine._fast_until)  # the fast part's planned end: hand-over
+        slow = machine.on_tick(t, CS.MOVING, 0.0, f_free)  # -> slow descent
+        assert slow.motion is not None and slow.motion.label == "descend_slow"
+        end = machine._slow_until  # the planned end (s, fake time)
+        stall = machine.params.stall_time
+        assert machine.on_tick(end + stall - 0.01, CS.MOVING, 0.0, f_free).motion is None
+        assert machine.phase == Phase.GO_DOWN
+        t = end + stall + 0.01
+        a = machine.on_tick(t, CS.MOVING, 0.0, f_free)
+        assert t - 1.1 < machine.params.go_down_timeout  # well before the timeout
+        expected = Outcome.STALLED
     else:
         machine.on_tick(t, CS.MOVING, 0.0, f_free)  # -> slow descent (time-based hand-over)
         machine.on_tick(t + 4.0, CS.MOVING, 0.0, f_free)
@@ -257,6 +272,19 @@ def test_housing_hits_first(rig, x: float, phi: float) -> None:
     assert r.peak_ft_contact <= 1.2 * DEFAULTS["max_force"]
     assert res.peak_force <= 1.2 * DEFAULTS["max_force"]
     assert rig[2].phase == Phase.DONE  # and it went back up
+
+
+def test_a_descent_stalled_on_a_slope_ends_stalled_not_timeout(rig) -> None:
+    """The prism's ridge at x = 0.75 holds the level pad's housing rim: no taxel fires, the
+    force stays under max_force and the soft arm's lag under the deviation threshold. The
+    descent ends STALLED a second after it was planned to reach the bottom (it waited the whole
+    10 s go_down_timeout before), and the arm goes back up."""
+    r = glance(rig, "zone_1", 0.75, 0.0, obj="prism")
+    res = r.result
+    assert res.outcome == Outcome.STALLED, res.message
+    assert r.image is None and res.peak_force < DEFAULTS["max_force"]
+    assert res.go_down_duration < DEFAULTS["go_down_timeout"] / 2
+    assert rig[2].phase == Phase.DONE
 
 
 def test_no_contact_above_an_empty_zone(rig, config: WorldConfig) -> None:

@@ -11,7 +11,7 @@ def constants(cls, names):
 
 def test_outcome_and_state_codes_are_distinct():
     outcomes = ["SUCCESS", "HIGH_FORCE", "DEVIATION", "NO_CONTACT", "TIMEOUT", "INVALID", "BUSY",
-                "ERROR", "CANCELED"]
+                "ERROR", "CANCELED", "STALLED"]
     assert len(set(constants(ExecuteGlance.Result, outcomes))) == len(outcomes)
     assert len(set(constants(ContactEvent, ["TACTILE", "HIGH_FORCE", "DEVIATION"]))) == 3
     states = ["IDLE", "TO_POS", "GO_DOWN", "GO_UP", "DONE", "FAILED"]

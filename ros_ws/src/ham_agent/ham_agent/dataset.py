@@ -16,7 +16,7 @@ locations, P orientations, entries indexed [object, ix, iphi] in the paper's rec
     sim_time     (O,X,P)       float64  sim time at the end of the glance [s]
     attrs: metadata (JSON: how the data was made), content_sha256 (of x, phi, pressure, outcome)
 
-Failed glances (HIGH_FORCE, DEVIATION, NO_CONTACT, TIMEOUT, ERROR) are stored with their
+Failed glances (HIGH_FORCE, DEVIATION, NO_CONTACT, TIMEOUT, STALLED, ERROR) are stored with their
 outcome and an all-zero pressure image: what the tactile array reported (nothing over the
 threshold). The learner sees exactly that, the pose plus an empty image (see ham_agent.lookup).
 
@@ -46,7 +46,7 @@ FORMAT_VERSION = 1
 TAXELS = 16
 SUCCESS = 0
 OUTCOME_NAMES = ("SUCCESS", "HIGH_FORCE", "DEVIATION", "NO_CONTACT", "TIMEOUT", "INVALID",
-                 "BUSY", "ERROR")
+                 "BUSY", "ERROR", "CANCELED", "STALLED")
 STORED = ("pressure", "outcome", "wrench", "sensor_pose", "peak_force", "sim_time")
 
 

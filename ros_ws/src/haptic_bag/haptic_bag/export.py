@@ -29,7 +29,8 @@ PNG_SCALE = 8
 CONTACT_LEVEL = 0.05  # a taxel at 5 % of full scale: the frame shows a contact
 GLANCE_STATES = {0: "IDLE", 1: "TO_POS", 2: "GO_DOWN", 3: "GO_UP", 4: "DONE", 5: "FAILED"}
 OUTCOMES = {0: "SUCCESS", 1: "HIGH_FORCE", 2: "DEVIATION", 3: "NO_CONTACT", 4: "TIMEOUT",
-            5: "INVALID", 6: "BUSY", 7: "ERROR", 8: "CANCELED", 255: ""}
+            5: "INVALID", 6: "BUSY", 7: "ERROR", 8: "CANCELED", 9: "STALLED",
+            255: ""}
 
 
 def topic_file(topic: str) -> str:

@@ -8,6 +8,11 @@
   waits), and a multi-threaded executor delivered 7 of 750 sensor messages in 6 s at 100 %
   CPU. The helper gets the process's arguments (remaps, namespace, node-specific remaps of the
   main node), so `--ros-args -r tactile/image:=/myrmex/image` reaches its topics.
+- `events_executor` + `spin_events`: rclpy's EventsExecutor (``rclpy.experimental``) for every
+  single-threaded spin: the SingleThreadedExecutor rebuilds its wait set (every entity and its
+  QoS event handlers) in Python for each message, ~3x the CPU per message (py-spy: 33-58 % of
+  a node's CPU in `_wait_for_ready_callbacks`). Its `spin()` busy-waits when idle, so it is
+  looped on `spin_once(timeout)`.
 - `call`, `run_action`: blocking service / action calls from a plain script's node, with a
   deadline; `wait_future`: the same from a thread while another thread spins the client's node.
 """
@@ -22,17 +27,15 @@ from typing import Any
 
 import rclpy
 from rclpy.action import ActionClient
-from rclpy.executors import (
-    ExternalShutdownException,
-    MultiThreadedExecutor,
-    SingleThreadedExecutor,
-)
+from rclpy.executors import Executor, ExternalShutdownException, MultiThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.task import Future
 
 REMAP_FLAGS = ("-r", "--remap")
 CANCEL_WAIT_S = 15.0  # s: a cancelled glance still goes back up
 ACCEPT_TIMEOUT_S = 5.0  # s: goal acceptance takes ~5 ms; longer means the answer was lost
+IDLE_WAKE_S = 0.1  # s: an idle events loop looks at shutdown this often
 
 
 class SafeActionClient(ActionClient):
@@ -99,20 +102,38 @@ def run_node(make_node: Callable[[], Node], name: str, args: list[str] | None = 
         print(f"{name}: error: {exc}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2
+    executor = events_executor(node)
     try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        spin(executor)
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
     return 0
 
 
+def events_executor(*nodes: Node) -> Executor:
+    """An EventsExecutor (in the nodes' context) with `nodes` added."""
+    executor = EventsExecutor(context=nodes[0].context if nodes else None)
+    for node in nodes:
+        executor.add_node(node)
+    return executor
+
+
+def spin_events(executor: Executor, until: Callable[[], bool] | None = None) -> None:
+    """Run `executor` until shutdown (or `until()`), waking every IDLE_WAKE_S when idle."""
+    context = executor.context
+    while context.ok() and not (until is not None and until()):
+        executor.spin_once(timeout_sec=IDLE_WAKE_S)
+
+
 def spin(executor) -> None:
-    """Spin until shutdown; Ctrl-C and a shutdown racing the spin end it quietly."""
+    """Spin until shutdown; Ctrl-C and a shutdown racing the spin end it quietly. An
+    EventsExecutor is looped on `spin_once` (its `spin()` busy-waits)."""
     try:
-        executor.spin()
+        if isinstance(executor, MultiThreadedExecutor):
+            executor.spin()
+        else:
+            spin_events(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:  # a helper thread racing rclpy's shutdown (invalid context)
@@ -124,8 +145,7 @@ def spin_with_helper(node: Node, helper: Node, helper_name: str = "helper",
                      threads: int = 3) -> None:
     """Spin `node` on a small multi-threaded executor and `helper` on its own thread until
     shutdown, then shut everything down and destroy both nodes."""
-    io_executor = SingleThreadedExecutor()
-    io_executor.add_node(helper)
+    io_executor = events_executor(helper)
     io_thread = threading.Thread(target=spin, args=(io_executor,), name=helper_name,
                                  daemon=True)
     io_thread.start()

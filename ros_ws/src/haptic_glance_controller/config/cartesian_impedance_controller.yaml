@@ -1,8 +1,9 @@
 # Every value, its unit and why: the DEFAULTS dict in haptic_glance_controller/impedance_control.py
 # (tests/foundation/test_constants.py keeps the two equal). The default joint gains and their
 # limits are the robot's: haptic_description/config/robot.yaml (override here per deployment).
-# Node-only: world_frame/base_frame (poses are accepted in either), state_rate (Hz wall,
-# controller/state + current_pose, and the stale-joint-state check).
+# Node-only: world_frame/base_frame (poses are accepted in either), state_rate (Hz wall: the
+# stale-joint-state check and a controller/state heartbeat; a change of state is published at
+# once, current_pose every control cycle).
 cartesian_impedance_controller:
   ros__parameters:
     max_linear_velocity: 0.25
@@ -23,4 +24,4 @@ cartesian_impedance_controller:
     ik_tol_rot: 0.0001
     world_frame: world
     base_frame: lwr_base
-    state_rate: 100.0
+    state_rate: 20.0

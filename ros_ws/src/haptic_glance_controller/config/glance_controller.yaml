@@ -7,9 +7,9 @@ glance_controller:
   ros__parameters:
     approach_height: 0.1
     settle_time: 0.1
-    fast_speed: 0.05
+    fast_speed: 0.15
     slow_speed: 0.03
-    descent_acceleration: 0.5
+    descent_acceleration: 1.5
     slow_clearance: 0.015
     max_object_height: 0.06
     pad_half_extent: 0.048
@@ -20,8 +20,8 @@ glance_controller:
     probe_deviation_threshold: 0.03
     move_linear_velocity: 0.25
     move_linear_acceleration: 1.0
-    move_angular_velocity: 1.0
-    move_angular_acceleration: 4.0
+    move_angular_velocity: 2.0
+    move_angular_acceleration: 8.0
     lift_linear_velocity: 0.1
     lift_linear_acceleration: 0.5
     move_damping: [30.0, 30.0, 15.0, 15.0, 6.0, 4.5, 2.25]
@@ -30,6 +30,7 @@ glance_controller:
     to_pos_timeout: 6.0
     go_down_timeout: 10.0
     go_up_timeout: 4.0
+    stall_time: 1.0
     state_latency_guard: 0.1
     world_frame: world
     zones_file: ""              # empty: the installed haptic_common/config/zones.yaml

@@ -18,13 +18,12 @@ import time
 
 import mujoco
 import numpy as np
-import rclpy
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from haptic_common.messages import msg_to_pose, pose_to_msg, to_seconds
+from haptic_common.spinning import run_node
 from haptic_description.kinematics import Kinematics
 from haptic_msgs.msg import CartesianTarget, ContactEvent, ControllerState, JointImpedanceCommand
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import JointState
@@ -41,7 +40,7 @@ class CartesianControllerNode(Node):
         params = {k: self.declare_parameter(k, v).value for k, v in DEFAULTS.items()}
         self.world_frame = self.declare_parameter("world_frame", "world").value
         self.base_frame = self.declare_parameter("base_frame", "lwr_base").value
-        state_rate = float(self.declare_parameter("state_rate", 100.0).value)
+        state_rate = float(self.declare_parameter("state_rate", 20.0).value)
         self.kin = Kinematics.from_description()
         self.ctrl = CartesianImpedanceController(self.kin, ControllerParams.from_dict(params))
         self.joint_names = list(self.kin.joint_names)
@@ -206,14 +205,7 @@ def _body_pose(model: mujoco.MjModel, body: str) -> tuple[np.ndarray, np.ndarray
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    try:
-        rclpy.spin(CartesianControllerNode())
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        rclpy.try_shutdown()
-    return 0
+    return run_node(CartesianControllerNode, "cartesian_impedance_controller", args)
 
 
 if __name__ == "__main__":

@@ -14,6 +14,8 @@ this tick's sample as the event sample, publish transitions, answer the service)
               |F - F_free| >= max_force             -> HIGH_FORCE
               controller DEVIATION (event/STOPPED)  -> DEVIATION
               REACHED at min_height                 -> NO_CONTACT
+              stall_time after the slow motion's
+                planned end, still no event          -> STALLED (held above min_height)
               go_down_timeout                       -> TIMEOUT
             --> GO_UP   motion: back to the pose above, stiff (starts from the measured pose)
     GO_UP   --REACHED--> DONE
@@ -23,9 +25,13 @@ this tick's sample as the event sample, publish transitions, answer the service)
 
 Why this descent profile: the first release's bare-MuJoCo probe measured the force at the tactile
 event vs speed (notes: 2 cm/s -> 1.5-2.7 N, 5 cm/s -> 4-7 N, 10 cm/s -> 9-15 N), so the descent is 3
-cm/s wherever the pad (tilted: its lowest housing corner) can meet an object, and 5 cm/s above (3
-cm/s: ~2 N peak, and the descent dominates a glance's time, which the dataset's 6724 glances pay
-for).
+cm/s wherever the pad (tilted: its lowest housing corner) can meet an object (3 cm/s: ~2 N peak),
+and 15 cm/s above it, braking at 1.5 m/s^2 (10 ms, 7.5 mm) before the slow zone: no object can be
+met there, and the descent dominates a glance's time, which the dataset's 6724 glances pay for.
+A descent that stops on a surface without any event (the housing rim on a slope: the force stays
+under max_force, the soft arm's lag under the deviation threshold) used to wait for
+go_down_timeout (10 s; 340 of the first dataset's glances); it ends STALLED stall_time after the
+slow motion was planned to reach min_height.
 
 
 Controller reports lag a request by a few lockstep cycles in ROS, so the machine filters them:
@@ -58,10 +64,10 @@ from .trajectory import CartesianTrajectory, MotionLimits
 DEFAULTS: dict[str, Any] = {
     "approach_height": 0.10,       # m: To Pos / Go Up height (paper: predefined level)
     "settle_time": 0.1,            # s: wait after To Pos REACHED before taring the F/T
-    "fast_speed": 0.05,            # m/s: descent far from any object (4-7 N if it hit at this)
+    "fast_speed": 0.15,            # m/s: descent above the slow zone (no object reaches it)
     "slow_speed": 0.03,            # m/s: descent where contact is possible (1.8-2.2 N peak on
                                    # the prism vs 1.3-1.8 N at 2 cm/s; 25 % less Go Down time)
-    "descent_acceleration": 0.5,   # m/s^2: 0.1 s from fast to rest
+    "descent_acceleration": 1.5,   # m/s^2: 0.1 s from fast to rest (7.5 mm)
     "slow_clearance": 0.015,       # m: slow down this far above the tallest object
     "max_object_height": 0.06,     # m: tallest object (objects are 5-5.5 cm)
     "pad_half_extent": 0.048,      # m: housing half-width (tilted: corner this*sin|phi| lower)
@@ -72,8 +78,8 @@ DEFAULTS: dict[str, Any] = {
     "probe_deviation_threshold": 0.03,  # m: Go Down (~8 N at the soft ~280 N/m pad stiffness)
     "move_linear_velocity": 0.25,  # m/s: To Pos
     "move_linear_acceleration": 1.0,  # m/s^2
-    "move_angular_velocity": 1.0,  # rad/s
-    "move_angular_acceleration": 4.0,  # rad/s^2
+    "move_angular_velocity": 2.0,  # rad/s: To Pos (1.0 and 4.0 before: To Pos 5 % longer)
+    "move_angular_acceleration": 8.0,  # rad/s^2
     "lift_linear_velocity": 0.1,   # m/s: Go Up (leaves contact gently)
     "lift_linear_acceleration": 0.5,  # m/s^2: at 1.0 the pad swayed 3 mm sideways leaving contact
     # N m/rad, N m s/rad: To Pos / Go Up = the robot's default stiffness (robot.yaml, ~700 N/m
@@ -86,6 +92,8 @@ DEFAULTS: dict[str, Any] = {
     "probe_damping": [12.6, 12.6, 6.3, 6.3, 2.5, 1.9, 0.95],
     "to_pos_timeout": 6.0,         # s: longest To Pos ~2.5 s + settle
     "go_down_timeout": 10.0,       # s: longest descent 11 cm at 3 cm/s = 3.7 s
+    "stall_time": 1.0,             # s: after the slow motion's planned end -> STALLED (a free
+                                   # descent settles at min_height, REACHED, 0.6 s after it)
     "go_up_timeout": 4.0,          # s: <= 11 cm at 0.1 m/s + settle
     "state_latency_guard": 0.1,    # s: see module docstring
 }
@@ -103,6 +111,7 @@ class Outcome(IntEnum):
     BUSY = 6
     ERROR = 7
     CANCELED = 8
+    STALLED = 9
 
 
 class Phase(IntEnum):
@@ -146,6 +155,7 @@ class GlanceParams:
     to_pos_timeout: float = DEFAULTS["to_pos_timeout"]
     go_down_timeout: float = DEFAULTS["go_down_timeout"]
     go_up_timeout: float = DEFAULTS["go_up_timeout"]
+    stall_time: float = DEFAULTS["stall_time"]
     state_latency_guard: float = DEFAULTS["state_latency_guard"]
 
     def __post_init__(self) -> None:
@@ -417,6 +427,10 @@ class GlanceMachine:
                 action.motion = self._descent(now)
             elif reached and self._stage == "descend_slow":
                 event = (Outcome.NO_CONTACT, f"reached min_height {p.min_height} m")
+            elif self._stage == "descend_slow" and now >= self._slow_until + p.stall_time:
+                event = (Outcome.STALLED, f"descent stalled: no event {p.stall_time:g} s after "
+                                          f"the motion to min_height {p.min_height} m was "
+                                          "planned to end (non-sensitive contact)")
             if event is not None:
                 self._outcome, self._message = event
                 self._event_time, self._event_tick = float(now), tick
@@ -476,14 +490,19 @@ class GlanceMachine:
             label, h, speed = "descend_fast", self._h_slow, p.fast_speed
         else:
             label, h, speed = "descend_slow", p.min_height, p.slow_speed
+        start = self._above if self._stage is None else self._fast_goal
         self._stage = label
         pose = zone_sensor_pose(self.zones[self.zone], self.x, self.phi, h)
+        # Planned end of this motion (the controller starts it from the measured pose, within
+        # millimetres of `start`): the fast one hands over to the slow one then, without waiting
+        # for the soft arm to settle (REACHED) at h_slow; the slow one is stalled stall_time
+        # after it.
+        plan = CartesianTrajectory(start[:3, 3], self._quat, pose[:3, 3], self._quat,
+                                   p.descent_limits(speed))
         if label == "descend_fast":
-            # Hand over to the slow motion when the fast one is planned to end, without
-            # waiting for the soft arm to settle (REACHED) at h_slow.
-            plan = CartesianTrajectory(self._above[:3, 3], self._quat, pose[:3, 3], self._quat,
-                                       p.descent_limits(speed))
-            self._fast_until = float(now) + plan.duration
+            self._fast_until, self._fast_goal = float(now) + plan.duration, pose
+        else:
+            self._slow_until = float(now) + plan.duration
         return self._send(MotionRequest(pose[:3, 3].copy(), self._quat.copy(),
                                         p.descent_limits(speed), p.probe_stiffness,
                                         p.probe_damping, p.probe_deviation_threshold, label,

@@ -7,7 +7,7 @@ them in normal operation. `/tf_static` (transient local) holds world -> `table` 
 `object/<name>` for every object where it is (placed, or parked out of the way), published
 again, the full set, after each placement and reset: viewers draw the scene from it.
 
-Threads: the main thread owns the simulator and steps it; a single-threaded executor spins in a
+Threads: the main thread owns the simulator and steps it; an EventsExecutor spins in a
 background thread and hands commands and service requests over through a queue, so the
 physics loop never pays for an idle `spin_once` and callbacks never race a step.
 """
@@ -27,12 +27,13 @@ from typing import Any
 import rclpy
 from geometry_msgs.msg import PoseStamped, TransformStamped, WrenchStamped
 from haptic_common.messages import image_to_msg, pose_to_msg, stamp
+from haptic_common.spinning import events_executor, spin_events
 from haptic_description.command_guard import CommandGuard
 from haptic_description.kinematics import Kinematics
 from haptic_msgs.msg import JointImpedanceCommand
 from haptic_msgs.srv import GetDriverInfo, GetSimInfo, PlaceObject, ResetSim
 from rclpy._rclpy_pybind11 import RCLError
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import (
     DurabilityPolicy,
@@ -303,8 +304,7 @@ def main(args: list[str] | None = None) -> int:
         print(f"sim_node: error: {exc}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
+    executor = events_executor(node)
     spinner = threading.Thread(target=_spin, args=(executor,), name="ros-executor")
     spinner.start()
     try:
@@ -322,11 +322,11 @@ def main(args: list[str] | None = None) -> int:
     return 1 if _spin_failed else 0
 
 
-def _spin(executor: SingleThreadedExecutor) -> None:
+def _spin(executor: Executor) -> None:
     """Spin until shutdown; a crashing callback takes the whole node down, never half of it."""
     global _spin_failed
     try:
-        executor.spin()
+        spin_events(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:

@@ -13,7 +13,7 @@ import gymnasium as gym
 import numpy as np
 
 TAXELS = (16, 16)
-NUM_OUTCOMES = 9    # ExecuteGlance outcomes 0..8 (SUCCESS ... CANCELED)
+NUM_OUTCOMES = 10   # ExecuteGlance outcomes 0..9 (SUCCESS ... CANCELED, STALLED)
 NO_GLANCE = NUM_OUTCOMES  # the outcome before the first glance of an episode
 ACTION_REGULARISATION = 1e-3  # ap_gym's base reward: -1e-3 |action|
 

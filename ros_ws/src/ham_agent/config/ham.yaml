@@ -33,4 +33,13 @@ training:
   eval_every: 250            # steps between evaluations
   eval_batches: 100          # each with every object equally often (paper)
   threads: 1                 # torch CPU threads (small matrices: 1 is fastest here)
+  # Which glances the classification gradient flows back through: full (every glance) |
+  # last_glance (the predecessor's: the last glance only, the LSTM state from earlier glances
+  # an input; earlier glances run without autograd). REINFORCE and the baseline cover every
+  # glance in both (their heads read detached states). Measured (benchmarks/train_speed.py):
+  # last_glance is ~2.5x faster and reaches the same 99.9+ % at 8 and 10 glances.
+  gradient: last_glance
+  # dtype of the big matmuls (glimpse fc_2, LSTM gates): float32 | bfloat16 (AMX; float32
+  # weights, LSTM state, gradients and Adam; the final evaluation is float32)
+  matmul: bfloat16
   seed: 0

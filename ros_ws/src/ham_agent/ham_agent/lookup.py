@@ -45,8 +45,9 @@ class GlanceTable:
         # the same arithmetic as `indices`, on both pose columns at once (`lookup`)
         self._origin = torch.tensor([self.x0, self.p0], dtype=torch.float32)
         self._step = torch.tensor([self.dx, self.dp], dtype=torch.float32)
-        self._top = torch.tensor([self.nx - 1, self.np_ - 1])
-        self._stride = torch.tensor([self.np_, 1])
+        self._low = torch.zeros(2)
+        self._top = torch.tensor([self.nx - 1, self.np_ - 1], dtype=torch.float32)
+        self._stride = torch.tensor([self.np_, 1], dtype=torch.float32)  # exact integers
 
     @property
     def classes(self) -> int:
@@ -66,7 +67,6 @@ class GlanceTable:
     def lookup(self, labels: torch.Tensor, pose: torch.Tensor) -> torch.Tensor:
         """`self(labels, pose[:, 0], pose[:, 1])` in fewer ops (the trainer's sensor): the
         same float32 rounding onto the grid, one gather from the flat table."""
-        idx = torch.round((pose - self._origin) / self._step).long()
-        idx = torch.minimum(idx.clamp_(min=0), self._top)
-        flat = (idx * self._stride).sum(-1).add_(labels * (self.nx * self.np_))
-        return self.flat.index_select(0, flat)
+        idx = torch.round((pose - self._origin) / self._step).clamp_(self._low, self._top)
+        flat = torch.mv(idx, self._stride).add_(labels, alpha=self.nx * self.np_)
+        return self.flat.index_select(0, flat.long())

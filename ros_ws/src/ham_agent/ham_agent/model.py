@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, fields
-from typing import Any
+from typing import Any, NamedTuple
 
 import torch
 from torch import nn
@@ -224,6 +224,46 @@ class HAM(nn.Module):
                        torch.stack(poses, 1))
 
     # ------------------------------------------------------------ the training rollout
+    def rollout_weights(self, matmul: str = "float32", batch: int = 64) -> RolloutWeights:
+        """The weights `fast_glance` multiplies with, cast once per rollout (differentiable
+        casts: gradients reach the float32 parameters)."""
+        if matmul not in MATMUL_DTYPES:
+            raise ValueError(f"matmul must be one of {tuple(MATMUL_DTYPES)}, got {matmul!r}")
+        gl, core, dt = self.glimpse, self.core, MATMUL_DTYPES[matmul]
+        low = dt != torch.float32
+        # the glimpse net's first layers gain from bfloat16 only in large batches (measured
+        # on this CPU: slower at 64 rows, 2-4x faster at 640 and more)
+        low_in = low and batch >= 256
+        first = [gl.fc_p.weight, gl.fc_p.bias, gl.fc_1.weight, gl.fc_1.bias]
+        big = [gl.fc_2.weight, gl.fc_2.bias,
+               torch.cat([core.weight_ih, core.weight_hh], 1),  # (4H, G + H): one matmul
+               core.bias_ih + core.bias_hh]
+        first = [x.to(dt) for x in first] if low_in else first
+        big = [x.to(dt) for x in big] if low else big
+        return RolloutWeights(*first, gl.fc_l.weight, gl.fc_l.bias, *big,
+                              dt if low else None, low_in)
+
+    def fast_glance(self, w: RolloutWeights, pressure: torch.Tensor, pose: torch.Tensor,
+                    h: torch.Tensor, cell: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """`observe` on `rollout_weights` (float32 state in and out)."""
+        dt, n_h = w.dtype, h.shape[-1]
+        if w.low_in:
+            pressure = pressure.to(dt)
+        lo = F.relu(F.linear(pose, w.wl, w.bl))
+        g = torch.cat([F.relu(F.linear(pressure, w.wp, w.bp)), lo.to(dt) if w.low_in else lo],
+                      -1)
+        g = F.relu(F.linear(g, w.w1, w.b1))
+        if dt is not None and not w.low_in:
+            g = g.to(dt)
+        g = F.relu(F.linear(g, w.w2, w.b2))
+        gates = F.linear(torch.cat([g, h if dt is None else h.to(dt)], -1), w.wc, w.bc)
+        if dt is not None:
+            gates = gates.float()
+        sig = torch.sigmoid(gates)  # gate order i, f, g, o (nn.LSTMCell's)
+        cell = torch.addcmul(sig[:, n_h:2 * n_h] * cell, sig[:, :n_h],
+                             torch.tanh(gates[:, 2 * n_h:3 * n_h]))
+        return sig[:, 3 * n_h:] * torch.tanh(cell), cell
+
     def rollout(self, sensor: Sensor, labels: torch.Tensor, glances: int, *,
                 random_policy: bool = False, generator: torch.Generator | None = None,
                 gradient: str = "full", matmul: str = "float32", every_glance: bool = False,
@@ -245,27 +285,13 @@ class HAM(nn.Module):
         """
         if gradient not in GRADIENT_MODES:
             raise ValueError(f"gradient must be one of {GRADIENT_MODES}, got {gradient!r}")
-        if matmul not in MATMUL_DTYPES:
-            raise ValueError(f"matmul must be one of {tuple(MATMUL_DTYPES)}, got {matmul!r}")
-        c, gl, core, loc = self.config, self.glimpse, self.core, self.location
+        c, loc = self.config, self.location
         resample = c.out_of_range == "resample" and not random_policy
         if noise is not None and (resample or noise.shape != (glances, labels.shape[0], 2)):
             raise ValueError("noise must be (glances, batch, 2) and out_of_range clip")
-        dt = MATMUL_DTYPES[matmul]
-        low = dt != torch.float32
         grad = torch.is_grad_enabled()
         n_h, b = c.core_hidden, labels.shape[0]
-        wp, bp, w1, b1 = gl.fc_p.weight, gl.fc_p.bias, gl.fc_1.weight, gl.fc_1.bias
-        w2, b2 = gl.fc_2.weight, gl.fc_2.bias
-        wc = torch.cat([core.weight_ih, core.weight_hh], 1)  # (4H, G + H): one matmul
-        bc = core.bias_ih + core.bias_hh
-        # the glimpse net's first layers gain from bfloat16 only in large batches (measured
-        # on this CPU: slower at 64 rows, 2-4x faster at 640 and more)
-        low_in = low and b >= 256
-        if low:
-            w2, b2, wc, bc = w2.to(dt), b2.to(dt), wc.to(dt), bc.to(dt)
-        if low_in:
-            wp, bp, w1, b1 = wp.to(dt), bp.to(dt), w1.to(dt), b1.to(dt)
+        w = self.rollout_weights(matmul, b)
         if noise is None and not resample and (2 * b) % 16 == 0:
             # all glances' draws at once: the same numbers as one (B, 2) draw per glance
             # (torch's CPU normal fills blocks of 16 values, so this holds for B % 8 == 0)
@@ -290,7 +316,8 @@ class HAM(nn.Module):
                            else float(loc.fixed_std))
                     eps = noise[t] if noise is not None else torch.randn(mean.shape,
                                                                          generator=generator)
-                    pose = mean + std * eps
+                    pose = (torch.addcmul(mean, std, eps) if isinstance(std, torch.Tensor)
+                            else torch.add(mean, eps, alpha=std))
                     if resample:
                         for _ in range(c.resample_tries):
                             bad = pose.abs() > 1.0
@@ -298,26 +325,11 @@ class HAM(nn.Module):
                                 break
                             fresh = mean + std * torch.randn(mean.shape, generator=generator)
                             pose = torch.where(bad, fresh, pose)
-                    pose = pose.clamp(-1.0, 1.0)
+                    pose = pose.clamp_(-1.0, 1.0)
             poses.append(pose)
             pressure = sensor(labels, pose)
             with torch.set_grad_enabled(grad and (gradient == "full" or t == glances - 1)):
-                if low_in:
-                    pressure = pressure.to(dt)
-                lo = F.relu(F.linear(pose, gl.fc_l.weight, gl.fc_l.bias))
-                g = torch.cat([F.relu(F.linear(pressure, wp, bp)),
-                               lo.to(dt) if low_in else lo], -1)
-                g = F.relu(F.linear(g, w1, b1))
-                if low and not low_in:
-                    g = g.to(dt)
-                g = F.relu(F.linear(g, w2, b2))
-                gates = F.linear(torch.cat([g, h.to(dt) if low else h], -1), wc, bc)
-                if low:
-                    gates = gates.float()
-                sig = torch.sigmoid(gates)  # gate order i, f, g, o (nn.LSTMCell's)
-                cell = torch.addcmul(sig[:, n_h:2 * n_h] * cell, sig[:, :n_h],
-                                     torch.tanh(gates[:, 2 * n_h:3 * n_h]))
-                h = sig[:, 3 * n_h:] * torch.tanh(cell)
+                h, cell = self.fast_glance(w, pressure, pose, h, cell)
                 if every_glance:
                     by_glance.append(self.classify(h))
         final = by_glance[-1] if every_glance else self.classify(h)
@@ -331,6 +343,23 @@ class HAM(nn.Module):
             log_pi = (-0.5 * ((ps - mean) / std) ** 2 - torch.log(std)
                       - _HALF_LOG_2PI).sum(-1).t()
         return Episode(final, lpg, log_pi, baselines, ps.transpose(0, 1))
+
+
+class RolloutWeights(NamedTuple):
+    """`HAM.rollout_weights`: the glimpse net and the fused LSTM matmul, cast for a rollout."""
+
+    wp: torch.Tensor
+    bp: torch.Tensor
+    w1: torch.Tensor
+    b1: torch.Tensor
+    wl: torch.Tensor
+    bl: torch.Tensor
+    w2: torch.Tensor
+    b2: torch.Tensor
+    wc: torch.Tensor  # [W_ih W_hh]
+    bc: torch.Tensor  # b_ih + b_hh
+    dtype: torch.dtype | None  # None: float32 throughout
+    low_in: bool  # fc_p and fc_1 in `dtype` too (large batches)
 
 
 @dataclass

@@ -50,8 +50,8 @@ class TrainConfig:
     eval_every: int = 250
     eval_batches: int = 100
     threads: int = 1
-    gradient: str = "full"
-    matmul: str = "float32"
+    gradient: str = "last_glance"
+    matmul: str = "bfloat16"
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -165,6 +165,9 @@ class Trainer:
                                matmul=matmul)
 
 
+EVAL_CHUNK = 640  # episodes per evaluation rollout (measured fastest: 640 of 320..6400)
+
+
 @torch.inference_mode()
 def evaluate_policy(model: HAM, table: GlanceTable, glances: int, random_policy: bool,
                     batch_size: int = 64, batches: int = 100, seed: int = 12345,
@@ -173,7 +176,7 @@ def evaluate_policy(model: HAM, table: GlanceTable, glances: int, random_policy:
     after each glance (the last is the model's answer); its own seed, so evaluations during
     training are comparable.
 
-    The batches run as one batch of batches x batch_size episodes, with each episode's draws
+    The batches run EVAL_CHUNK episodes at a time, with each episode's draws
     those it gets batch by batch (the same numbers; `resample` poses, whose draws depend on
     the poses, and batch sizes that are not a multiple of 8 still go batch by batch).
     `matmul="bfloat16"` evaluates with the rollout's bfloat16 matmuls (faster, not exactly
@@ -187,11 +190,15 @@ def evaluate_policy(model: HAM, table: GlanceTable, glances: int, random_policy:
     if (random_policy or model.config.out_of_range == "clip") and b % 8 == 0:
         draw = torch.rand if random_policy else torch.randn
         noise = draw((batches, glances, b, 2), generator=gen).transpose(0, 1)
-        all_labels = labels.repeat(batches)
-        ep = model.rollout(sensor, all_labels, glances, random_policy=random_policy,
-                           every_glance=True, matmul=matmul,
-                           noise=noise.reshape(glances, batches * b, 2))
-        runs = [(all_labels, ep.log_probs_by_glance)]
+        per = max(1, EVAL_CHUNK // b)  # batches per rollout
+        runs = []
+        for i in range(0, batches, per):
+            n = min(per, batches - i)
+            lab = labels.repeat(n)
+            ep = model.rollout(sensor, lab, glances, random_policy=random_policy,
+                               every_glance=True, matmul=matmul,
+                               noise=noise[:, i:i + n].reshape(glances, n * b, 2))
+            runs.append((lab, ep.log_probs_by_glance))
     else:
         runs = [(labels, model.rollout(sensor, labels, glances, random_policy=random_policy,
                                        generator=gen, every_glance=True,

@@ -1,12 +1,22 @@
-"""Training speed of the HAM: 5000 steps x batch 64 x 10 glances on this CPU.
+"""Training speed of the HAM: 5000 steps x batch 64 x 10 glances on this CPU, per gradient mode.
+
+For each gradient mode (`full`: backprop through every glance; `last_glance`: through the last
+one, the earlier glances' LSTM state an input), with the configured matmul dtype:
 
   train      the real Trainer.step (policy sampling, dataset lookup, REINFORCE + NLL +
-             baseline losses, Adam) on the shipped dataset (or the synthetic one if absent)
-  bare       the same network's forward + backward for 10 glances on fixed random inputs,
-             no sampling, lookup or RL losses: the floor set by the network's arithmetic
+             baseline losses, fused Adam) on the shipped dataset (or the synthetic one if
+             absent); wall and CPU seconds of the timed steps
+  accuracy   the trained model's offline accuracy (evaluate_policy, float32: the paper's
+             protocol, 100 balanced batches of 64, as ham_eval), after the last glance and
+             after glance 8
+  bare       the same network arithmetic (HAM.fast_glance on the same weights and dtype,
+             the same gradient mode) forward + backward for the glances on fixed random
+             inputs and a fused Adam step, no sampling, lookup or RL losses: the floor
 ratio = train steps/s / bare steps/s (1.0: the RL machinery costs nothing on top).
 
 Run: .venv/bin/python benchmarks/train_speed.py [--steps 5000] [--glances 10]
+         [--modes full,last_glance] [--matmul bfloat16]
+Timing runs share the CPU: wrap them in `flock /tmp/haptic_bench.lock ...`.
 """
 
 from __future__ import annotations
@@ -26,29 +36,51 @@ if "haptic_bringup" not in os.environ.get("AMENT_PREFIX_PATH", ""):  # re-exec i
 import torch  # noqa: E402
 from ham_agent.dataset import load_dataset  # noqa: E402
 from ham_agent.lookup import GlanceTable  # noqa: E402
-from ham_agent.model import HAM, HamConfig  # noqa: E402
+from ham_agent.model import GRADIENT_MODES, HAM, MATMUL_DTYPES, HamConfig  # noqa: E402
 from ham_agent.paths import default_dataset_path  # noqa: E402
 from ham_agent.synthetic import make_synthetic  # noqa: E402
 from ham_agent.train import TrainConfig, Trainer, load_config  # noqa: E402
 
 
-def bare(steps: int, glances: int, batch: int, threads: int) -> float:
-    torch.set_num_threads(threads)
-    model = HAM(HamConfig())
-    opt = torch.optim.Adam(model.parameters(), lr=1e-3)
-    p = torch.rand(batch, 256) / 256
-    pose = torch.rand(batch, 2) * 2 - 1
-    labels = torch.randint(0, 4, (batch,))
+def bare(model_cfg: HamConfig, tc: TrainConfig, steps: int) -> float:
+    """Seconds for `steps` steps of the network alone (see the module docstring)."""
+    torch.set_num_threads(tc.threads)
+    model = HAM(model_cfg)
+    opt = torch.optim.Adam(model.parameters(), lr=1e-3, fused=True)
+    b = tc.batch_size
+    p = torch.rand(b, 256) / 256
+    pose = torch.rand(b, 2) * 2 - 1
+    labels = torch.randint(0, model_cfg.classes, (b,))
     t0 = time.perf_counter()
     for _ in range(steps):
-        h, c = model.initial_state(batch)
-        for _ in range(glances):
-            h, c = model.core(model.glimpse(p, pose), (h, c))
-        loss = torch.nn.functional.nll_loss(model.classify(h), labels)
+        w = model.rollout_weights(tc.matmul, b)
+        h, c = model.initial_state(b)
+        for t in range(tc.glances):
+            with torch.set_grad_enabled(tc.gradient == "full" or t == tc.glances - 1):
+                h, c = model.fast_glance(w, p, pose, h, c)
+        loss = torch.nn.functional.nll_loss(model.classify(h), labels, reduction="sum")
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
     return time.perf_counter() - t0
+
+
+def run_mode(table: GlanceTable, model_cfg: HamConfig, tc: TrainConfig, steps: int,
+             bare_steps: int) -> dict[str, float]:
+    trainer = Trainer(table, model_cfg, tc)
+    for _ in range(20):  # warm-up (allocator, kernels); part of the training, not timed
+        trainer.step()
+    t0, c0 = time.perf_counter(), time.process_time()
+    for _ in range(steps):
+        trainer.step()
+    seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
+    ev = trainer.evaluate()  # float32, eval_batches balanced batches
+    bare_sps = bare_steps / bare(model_cfg, tc, bare_steps)
+    sps = steps / seconds
+    return {"seconds": seconds, "cpu_seconds": cpu, "steps_per_second": sps,
+            "bare_steps_per_second": bare_sps, "ratio": sps / bare_sps,
+            "accuracy": ev["accuracy"],
+            "accuracy_g8": ev["accuracy_by_glance"][min(8, tc.glances) - 1]}
 
 
 def main() -> int:
@@ -56,31 +88,39 @@ def main() -> int:
     parser.add_argument("--steps", type=int, default=5000)
     parser.add_argument("--glances", type=int, default=10)
     parser.add_argument("--bare-steps", type=int, default=500)
+    parser.add_argument("--modes", default=",".join(GRADIENT_MODES),
+                        help="comma-separated gradient modes (default: both)")
+    parser.add_argument("--matmul", choices=tuple(MATMUL_DTYPES), default=None,
+                        help="matmul dtype (default: ham.yaml's)")
     args = parser.parse_args()
+    modes = [m for m in args.modes.split(",") if m]
+    if not modes or set(modes) - set(GRADIENT_MODES):
+        parser.error(f"--modes: a comma-separated subset of {GRADIENT_MODES}")
     path = default_dataset_path()
     if path.is_file():
         ds, source = load_dataset(path), "shipped"
     else:
         tmp = Path(tempfile.mkdtemp()) / "synthetic.h5"
         ds, source = load_dataset(make_synthetic(tmp)), "synthetic"
-    tc = TrainConfig.from_config(load_config(), glances=args.glances, steps=args.steps)
-    trainer = Trainer(GlanceTable(ds), HamConfig.from_config(load_config()), tc)
-    for _ in range(20):  # warm-up (allocator, kernels)
-        trainer.step()
-    t0 = time.perf_counter()
-    for _ in range(args.steps):
-        trainer.step()
-    seconds = time.perf_counter() - t0
-    bare_s = bare(args.bare_steps, args.glances, tc.batch_size, tc.threads)
-    sps, bare_sps = args.steps / seconds, args.bare_steps / bare_s
+    cfg = load_config()
+    model_cfg, table = HamConfig.from_config(cfg), GlanceTable(ds)
+    results, tc = {}, None
+    for mode in modes:
+        tc = TrainConfig.from_config(cfg, glances=args.glances, steps=args.steps,
+                                     gradient=mode, matmul=args.matmul)
+        r = results[mode] = run_mode(table, model_cfg, tc, args.steps, args.bare_steps)
+        print(f"{mode:>11}: {args.steps} steps x {tc.batch_size} x {args.glances} glances in "
+              f"{r['seconds']:.1f} s wall, {r['cpu_seconds']:.1f} s CPU "
+              f"({r['steps_per_second']:.1f} steps/s; bare {r['bare_steps_per_second']:.1f}, "
+              f"ratio {r['ratio']:.2f}); accuracy {r['accuracy'] * 100:.2f} % after "
+              f"{args.glances} glances, {r['accuracy_g8'] * 100:.2f} % after 8", flush=True)
     print(f"dataset {source} ({ds.size} entries), torch {torch.__version__}, "
-          f"{tc.threads} thread(s), optimizer {tc.optimizer}")
-    print(f"train: {args.steps} steps x {tc.batch_size} x {args.glances} glances in "
-          f"{seconds:.1f} s ({sps:.1f} steps/s)")
-    print(f"bare:  {bare_sps:.1f} steps/s (network forward+backward only)")
-    print(f"RESULT seconds={seconds:.1f} steps_per_second={sps:.1f} "
-          f"bare_steps_per_second={bare_sps:.1f} ratio={sps / bare_sps:.2f} "
-          f"glances={args.glances} batch={tc.batch_size} threads={tc.threads}")
+          f"{tc.threads} thread(s), optimizer {tc.optimizer}, matmul {tc.matmul}, "
+          f"load average {os.getloadavg()[0]:.2f}")
+    fields = " ".join(f"{m}_{k}={v:.4f}" if k.startswith("accuracy") else f"{m}_{k}={v:.2f}"
+                      for m, r in results.items() for k, v in r.items())
+    print(f"RESULT {fields} glances={args.glances} batch={tc.batch_size} steps={args.steps} "
+          f"threads={tc.threads} matmul={tc.matmul}")
     return 0
 
 

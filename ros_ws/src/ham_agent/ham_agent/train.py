@@ -117,6 +117,10 @@ class Trainer:
         if model_cfg.classes != table.classes:
             raise ValueError(f"model has {model_cfg.classes} classes, dataset {table.classes}")
         torch.set_num_threads(tc.threads)
+        # Denormal floats (tiny squared gradients in Adam's second moment) cost ~20x per
+        # operation on x86: measured 13.9 ms vs 0.7 ms for one Adam step with them. Flush
+        # them to zero in the training process (they are far below anything that matters).
+        torch.set_flush_denormal(True)
         torch.manual_seed(tc.seed)
         self.table, self.tc, self.source = table, tc, source
         self.gen = torch.Generator().manual_seed(tc.seed)

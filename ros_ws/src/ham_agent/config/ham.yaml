@@ -37,7 +37,7 @@ training:
   # last_glance (the predecessor's: the last glance only, the LSTM state from earlier glances
   # an input; earlier glances run without autograd). REINFORCE and the baseline cover every
   # glance in both (their heads read detached states). Measured (benchmarks/train_speed.py):
-  # last_glance is ~2.5x faster and reaches the same 99.9+ % at 8 and 10 glances.
+  # last_glance is ~2x faster (82 vs 168 s) and reaches the same 99.9 % at 8 and 10 glances.
   gradient: last_glance
   # dtype of the big matmuls (glimpse fc_2, LSTM gates): float32 | bfloat16 (AMX; float32
   # weights, LSTM state, gradients and Adam; the final evaluation is float32)

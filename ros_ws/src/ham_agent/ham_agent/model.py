@@ -235,11 +235,13 @@ class HAM(nn.Module):
         # on this CPU: slower at 64 rows, 2-4x faster at 640 and more)
         low_in = low and batch >= 256
         first = [gl.fc_p.weight, gl.fc_p.bias, gl.fc_1.weight, gl.fc_1.bias]
-        big = [gl.fc_2.weight, gl.fc_2.bias,
-               torch.cat([core.weight_ih, core.weight_hh], 1),  # (4H, G + H): one matmul
-               core.bias_ih + core.bias_hh]
+        cast = (lambda x: x.to(dt)) if low else (lambda x: x)
+        # [W_ih W_hh] (4H, G + H): one matmul; cast before the cat (the 2 MB float32 cat
+        # and its gradient's split cost ~0.3 ms a step, measured)
+        big = [cast(gl.fc_2.weight), cast(gl.fc_2.bias),
+               torch.cat([cast(core.weight_ih), cast(core.weight_hh)], 1),
+               cast(core.bias_ih + core.bias_hh)]
         first = [x.to(dt) for x in first] if low_in else first
-        big = [x.to(dt) for x in big] if low else big
         return RolloutWeights(*first, gl.fc_l.weight, gl.fc_l.bias, *big,
                               dt if low else None, low_in)
 

@@ -4,7 +4,9 @@
          glances requested as execute_glance action goals (what the collector and agent do)
   bare   the same simulator, control core (trajectory, IK, deviation and force stops) and
          state machine ticked in one plain Python loop (haptic_glance_controller.plain_loop),
-         no ROS: the algorithm the graph runs, so the ratio shows only the graph's cost
+         no ROS, on the glance graph's command schedule (its sim's `lockstep_lag`: the
+         command answering state k applied from k+1 on): the algorithm the graph runs, so the
+         ratio shows only the graph's cost
 Same poses on the same objects in both; prints the outcome, peak pad force and sim time per
 glance. ratio = graph glances/s / bare glances/s; ms_per_cycle = wall per 8 ms control cycle.
 
@@ -48,7 +50,17 @@ def poses(n: int) -> list[tuple[str, float, float]]:
             for i in range(n)]
 
 
-def bare(glances: list[tuple[str, float, float]]
+def graph_lag() -> int:
+    """The glance graph's sim `lockstep_lag` (haptic_bringup graphs/glance.yaml)."""
+    import yaml
+    from haptic_bringup.graph_spec import share_dir
+
+    spec = yaml.safe_load((share_dir("haptic_bringup") / "graphs/glance.yaml").read_text())
+    sim = next(n for n in spec["nodes"] if n["name"] == "haptic_sim")
+    return int(sim.get("parameters", {}).get("lockstep_lag", 0))
+
+
+def bare(glances: list[tuple[str, float, float]], lag: int
          ) -> tuple[float, list[tuple[str, float, float]]]:
     sim = HapticSimulator()
     kin = Kinematics.from_description()
@@ -58,7 +70,7 @@ def bare(glances: list[tuple[str, float, float]]
     t0 = time.perf_counter()
     for obj, x, phi in glances:
         sim.place_object(obj, ZONE)
-        r = run_glance(sim, ctrl, machine, ZONE, x, phi)
+        r = run_glance(sim, ctrl, machine, ZONE, x, phi, command_lag=lag)
         out.append((Outcome(r.result.outcome).name, r.result.peak_force, r.sim_time))
     return time.perf_counter() - t0, out
 
@@ -93,7 +105,8 @@ def main() -> int:
     parser.add_argument("--glances", type=int, default=12)
     args = parser.parse_args()
     glances = poses(args.glances)
-    t_bare, r_bare = bare(glances)
+    lag = graph_lag()
+    t_bare, r_bare = bare(glances, lag)
     t_graph, r_graph = graph(glances, Path("/tmp/haptic_glance_bench_glance"))
     print(f"{'object':14} {'x':>6} {'phi/pi':>7}  {'graph':>10} {'peak N':>7} {'sim s':>6}  "
           f"{'bare':>10} {'peak N':>7} {'sim s':>6}")
@@ -105,8 +118,9 @@ def main() -> int:
     ok_bare = [f for o, f, _ in r_bare if o == "SUCCESS"]
     same = sum(a[0] == b[0] for a, b in zip(r_graph, r_bare, strict=True))
     cycles = sum(s for *_, s in r_graph) / PERIOD
+    print(f"command lag {lag} cycle(s) in both (glance graph's lockstep_lag)")
     print(f"RESULT graph_glances_per_s={gps_graph:.3g} bare_glances_per_s={gps_bare:.3g} "
-          f"ratio={gps_graph / gps_bare:.3g} glances={len(glances)} "
+          f"ratio={gps_graph / gps_bare:.3g} glances={len(glances)} lockstep_lag={lag} "
           f"sim_s_per_glance={cycles * PERIOD / len(glances):.3g} "
           f"graph_ms_per_cycle={t_graph / cycles * 1e3:.3g} "
           f"bare_ms_per_cycle={t_bare / (sum(s for *_, s in r_bare) / PERIOD) * 1e3:.3g} "

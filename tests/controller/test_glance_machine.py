@@ -245,6 +245,16 @@ def test_glance_on_cuboid_succeeds_with_low_force(successes: list[LoopResult]) -
     assert (flat.image >= 0.5 * flat.image.max()).mean() > 0.9  # the top face: full image
 
 
+def test_one_cycle_command_lag_glances_alike(rig) -> None:
+    """The glance graph's schedule (sim lockstep_lag 1: a command applies from the cycle after
+    the state it answers, as on FRI): the same outcome, a tactile event at low force."""
+    r = glance(rig, "zone_1", 0.0, 0.0, command_lag=1)
+    assert r.result.outcome == Outcome.SUCCESS, r.result.message
+    assert r.result.event_force < 4.0 and r.result.peak_force < 5.0
+    with pytest.raises(ValueError, match="command_lag"):
+        glance(rig, "zone_1", 0.0, 0.0, command_lag=2)
+
+
 def test_glance_returns_to_the_pose_above(rig, successes: list[LoopResult]) -> None:
     sim, _, m = rig
     assert [tr.state for tr in m.history] == [Phase.TO_POS, Phase.GO_DOWN, Phase.GO_UP,

@@ -267,6 +267,60 @@ def test_lockstep_is_reproducible_and_advances_one_period_per_command(ros_graph)
     np.testing.assert_array_equal(a, b)
 
 
+def stamped_lockstep(ros_graph, lag: int):
+    """A lockstep sim with `lockstep_lag`; returns (publish(q, stamp), stamps seen so far)."""
+    ros_graph.start("haptic_sim", "haptic_sim", "sim_node",
+                    parameters={"lockstep": True, "lockstep_lag": lag})
+    node, seen = ros_graph.node, set()
+    qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT)
+    node.create_subscription(JointState, "joint_states",
+                             lambda m: seen.add(round(to_seconds(m.header.stamp), 6)), qos)
+    pub = node.create_publisher(JointImpedanceCommand, "joint_impedance_command", 50)
+    ros_graph.spin_until(lambda: 0.0 in seen and pub.get_subscription_count(), 20, "sim")
+    home = np.array(CONFIG.robot["home"])
+
+    def publish(stamp: float) -> None:
+        cmd = JointImpedanceCommand(position=home.tolist())
+        cmd.header.stamp.sec = int(stamp)
+        cmd.header.stamp.nanosec = round((stamp - int(stamp)) * 1e9)
+        pub.publish(cmd)
+
+    return publish, seen
+
+
+def test_lockstep_answers_each_state_once(ros_graph):
+    """A command stamped like one that already made a step (the controller's immediate command
+    on a new target) updates the command but does not step: one circulating command."""
+    publish, seen = stamped_lockstep(ros_graph, lag=0)
+    t = [round(k * STATE_PERIOD, 6) for k in range(4)]
+    publish(0.0)  # unstamped: steps
+    ros_graph.spin_until(lambda: t[1] in seen, 20, "t1")
+    publish(t[1])
+    ros_graph.spin_until(lambda: t[2] in seen, 20, "t2")
+    publish(t[1])  # answers t1 again: no step (the held t2 is re-published meanwhile)
+    end = time.monotonic() + 0.6
+    ros_graph.spin_until(lambda: time.monotonic() > end, 5, "0.6 s")
+    assert t[3] not in seen and max(seen) == t[2]
+    publish(t[2])
+    ros_graph.spin_until(lambda: t[3] in seen, 20, "t3")
+
+
+def test_lockstep_lag_one_runs_one_state_ahead(ros_graph):
+    """lockstep_lag 1: the first command moves two periods; from then on the command answering
+    state k moves the sim from k+1 to k+2."""
+    publish, seen = stamped_lockstep(ros_graph, lag=1)
+    t = [round(k * STATE_PERIOD, 6) for k in range(5)]
+    publish(0.0)
+    ros_graph.spin_until(lambda: t[2] in seen, 20, "t2 after one command")
+    end = time.monotonic() + 0.4
+    ros_graph.spin_until(lambda: time.monotonic() > end, 5, "0.4 s")
+    assert t[3] not in seen  # and no further without a command
+    publish(t[1])
+    ros_graph.spin_until(lambda: t[3] in seen, 20, "t3")
+    publish(t[2])
+    ros_graph.spin_until(lambda: t[4] in seen, 20, "t4")
+
+
 def test_real_time_factor_paces_the_simulation(ros_graph):
     sim = SimPeer(ros_graph, real_time_factor=0.5)
     t0_sim, t0 = sim.now(), time.monotonic()

@@ -8,7 +8,7 @@ nodes:
     package: haptic_sim
     executable: sim_node
     params: [pkg://haptic_sim/config/sim.yaml]
-    parameters: {lockstep: true}
+    parameters: {lockstep: true, lockstep_lag: 1}
   - name: cartesian_impedance_controller
     package: haptic_glance_controller
     executable: cartesian_controller_node

@@ -47,7 +47,7 @@ class LoopResult:
 def run_glance(sim: Simulator, ctrl: CartesianImpedanceController,
                machine: GlanceMachine, zone: str, x: float, phi: float,
                max_time: float = 20.0, clock: Any = None,
-               until_event: bool = False) -> LoopResult:
+               until_event: bool = False, command_lag: int = 0) -> LoopResult:
     """One glance as the nodes would run it, one tick per PERIOD (8 ms) of sim time.
 
     ``until_event`` returns at the end of Go Down, the pad still where the event stopped it
@@ -57,7 +57,11 @@ def run_glance(sim: Simulator, ctrl: CartesianImpedanceController,
     controller.set_target if asked -> controller.update (with the F/T force: the controller's
     own force stop) -> sim.set_command -> sim.step(period).
     ``clock(sim_time) -> now`` replaces the time source given to the machine (fake time).
+    ``command_lag`` 1 applies the command computed on tick k from tick k+1 on (the first one
+    also on tick 0): the schedule of a sim node run with ``lockstep_lag: 1``.
     """
+    if command_lag not in (0, 1):
+        raise ValueError(f"command_lag must be 0 or 1, got {command_lag}")
     from .impedance_control import State
 
     per = round(PERIOD / sim.timestep)
@@ -72,6 +76,7 @@ def run_glance(sim: Simulator, ctrl: CartesianImpedanceController,
     peak = 0.0
     event = None
     commands = []
+    pending = None  # command_lag 1: the command computed on the previous tick
     while sim.time - t0 < max_time:
         f = sim.wrench()[0]
         img = sim.tactile_image()
@@ -99,7 +104,9 @@ def run_glance(sim: Simulator, ctrl: CartesianImpedanceController,
         cmd = ctrl.update(sim.joint_state()[0], sim.time, sim.time, f)
         event = None
         if cmd is not None:
-            sim.set_command(cmd.q, cmd.stiffness, cmd.damping)
+            apply = cmd if command_lag == 0 or pending is None else pending
+            sim.set_command(apply.q, apply.stiffness, apply.damping)
+            pending = cmd
             event = cmd.event
             commands.append(cmd.q)
         if ctrl.state == State.ERROR:

@@ -7,6 +7,17 @@ them in normal operation. `/tf_static` (transient local) holds world -> `table` 
 `object/<name>` for every object where it is (placed, or parked out of the way), published
 again, the full set, after each placement and reset: viewers draw the scene from it.
 
+Lockstep (`lockstep: true`): physics advances one state period per command that answers a new
+state. A command stamped like one that already made a step (the controller's immediate command
+on a new target, its answer to a re-published state) updates the command without a step: each
+state is answered once, so exactly one command circulates per state and runs repeat (before,
+every target added a circulating command: after a few glances commands were applied 3-6
+periods after the state they answered). Unstamped commands (stamp 0) step each. With
+`lockstep_lag: 1` the first command also grants one step ahead, so the command answering state
+k is applied from state k+1 (a real FRI cycle's latency): the controller computes while the
+physics steps, on two cores 1.4x the glances/s of `lockstep_lag: 0` (the plain loop's
+`command_lag` runs the same schedule).
+
 Threads: the main thread owns the simulator and steps it; an EventsExecutor spins in a
 background thread and hands commands and service requests over through a queue, so the
 physics loop never pays for an idle `spin_once` and callbacks never race a step.
@@ -52,7 +63,7 @@ SERVICE_TIMEOUT_S = 5.0
 # Parameters and their defaults; config/sim.yaml restates them with units and reasons (a test
 # keeps the two equal).
 DEFAULTS: dict[str, object] = {
-    "world_file": "", "seed": 0, "real_time_factor": 0.0, "lockstep": False,
+    "world_file": "", "seed": 0, "real_time_factor": 0.0, "lockstep": False, "lockstep_lag": 0,
     "state_rate": 125.0, "tactile_rate": 125.0, "lockstep_republish_period": 0.1,
     "world_frame": "world", "ft_frame": "ft_sensor", "tactile_frame": "myrmex_sensor",
 }
@@ -71,6 +82,12 @@ class SimNode(Node):
         tactile_steps = _ratio(1.0 / float(p["tactile_rate"]), dt, "tactile_rate period")
         self.tactile_every = _ratio(tactile_steps, self.steps_per_cycle, "tactile/state rates")
         self.lockstep = bool(p["lockstep"])
+        self.lockstep_lag = int(p["lockstep_lag"])
+        if self.lockstep_lag not in (0, 1):
+            raise ValueError(f"lockstep_lag must be 0 or 1, got {p['lockstep_lag']}")
+        self._stepped_stamp = -math.inf  # stamp of the last command that made a step
+        self._ahead = 0  # steps still granted without a new command (lockstep_lag)
+        self._primed = False  # the lag's step ahead was granted
         self.republish_period = float(p["lockstep_republish_period"])
         self.pacer = Pacer(float(p["real_time_factor"]))
         self.frames = {k: str(p[k]) for k in ("world_frame", "ft_frame", "tactile_frame")}
@@ -80,9 +97,9 @@ class SimNode(Node):
         self.guard = CommandGuard.for_robot(Kinematics(self.sim.model), robot)
         self.command_timeout = self.guard.timeout
 
-        self._actions: queue.SimpleQueue[tuple[Callable[[], Any], Future | None]] = (
-            queue.SimpleQueue()
-        )
+        # (work, its future for a service, the command's stamp (s) or None)
+        self._actions: queue.SimpleQueue[tuple[Callable[[], Any], Future | None,
+                                               float | None]] = queue.SimpleQueue()
         sensor_qos = qos_profile_sensor_data
         self.pub_clock = self.create_publisher(
             Clock, "/clock", QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
@@ -114,11 +131,12 @@ class SimNode(Node):
     # ------------------------------------------------------------------ executor thread side
     def _submit(self, fn: Callable[[], Any], wait: bool) -> Any:
         fut: Future | None = Future() if wait else None
-        self._actions.put((fn, fut))
+        self._actions.put((fn, fut, None))
         return fut.result(timeout=SERVICE_TIMEOUT_S) if fut else None
 
     def _on_command(self, msg: JointImpedanceCommand) -> None:
-        self._submit(lambda: self._apply_command(msg), wait=False)
+        st = msg.header.stamp
+        self._actions.put((lambda: self._apply_command(msg), None, st.sec + st.nanosec * 1e-9))
 
     def _on_place(self, req: PlaceObject.Request, res: PlaceObject.Response):
         def place() -> str:
@@ -136,6 +154,7 @@ class SimNode(Node):
                     self.sim.place_object(None, zone)
             self.sim.reset()
             self.guard.reset()
+            self._stepped_stamp, self._ahead, self._primed = -math.inf, 0, False
             self.publish_scene()
             return "reset to home" + (", objects cleared" if req.clear_objects else "")
 
@@ -260,6 +279,27 @@ class SimNode(Node):
             msg.transforms.append(t)
         self.pub_scene.publish(msg)
 
+    def _lockstep_command(self) -> bool:
+        """Wait for the next queued work; True when it was a command that makes a step (see
+        the module docstring), False for a service call, a refused command, a command for a
+        state already answered, or nothing for lockstep_republish_period (then the held state
+        is published again, same stamps)."""
+        try:
+            fn, fut, stamp = self._actions.get(timeout=self.republish_period)
+        except queue.Empty:
+            self.publish_state(with_tactile=True)
+            return False
+        applied = self._run_action(fn, fut)
+        if fut is not None or not applied:
+            return False
+        if stamp:  # a stamped command answers the state of its stamp
+            if stamp <= self._stepped_stamp + 1e-9:
+                return False
+            self._stepped_stamp = stamp
+        if not self._primed:
+            self._ahead, self._primed = self.lockstep_lag, True
+        return True
+
     def run(self) -> None:
         """The physics loop (main thread) until rclpy shuts down."""
         cycle = 0
@@ -267,18 +307,14 @@ class SimNode(Node):
         self.publish_state(with_tactile=True)
         while rclpy.ok():
             if self.lockstep:
-                try:
-                    fn, fut = self._actions.get(timeout=self.republish_period)
-                except queue.Empty:
-                    self.publish_state(with_tactile=True)  # same stamps: nothing advanced
-                    continue
-                applied = self._run_action(fn, fut)
-                if fut is not None or not applied:  # a service call or a refused command
+                if self._ahead > 0:  # lockstep_lag: a step on the command in force
+                    self._ahead -= 1
+                elif not self._lockstep_command():
                     continue
             else:
                 while True:
                     try:
-                        self._run_action(*self._actions.get_nowait())
+                        self._run_action(*self._actions.get_nowait()[:2])
                     except queue.Empty:
                         break
                 self._hold_if_stale()

@@ -52,12 +52,10 @@ def poses(n: int) -> list[tuple[str, float, float]]:
 
 def graph_lag() -> int:
     """The glance graph's sim `lockstep_lag` (haptic_bringup graphs/glance.yaml)."""
-    import yaml
-    from haptic_bringup.graph_spec import share_dir
+    from haptic_bringup.graph_spec import load_graph
 
-    spec = yaml.safe_load((share_dir("haptic_bringup") / "graphs/glance.yaml").read_text())
-    sim = next(n for n in spec["nodes"] if n["name"] == "haptic_sim")
-    return int(sim.get("parameters", {}).get("lockstep_lag", 0))
+    sim = next(n for n in load_graph("glance").nodes if n.name == "haptic_sim")
+    return int(sim.parameters.get("lockstep_lag", 0))
 
 
 def bare(glances: list[tuple[str, float, float]], lag: int

@@ -80,14 +80,12 @@ class RosGraph:
         """The robot stack as `haptic_launch glance` runs it: sim (lockstep, with the glance
         graph's sim parameters, updated by `sim_parameters`) + Cartesian controller + glance
         controller, each with its package's YAML."""
-        import yaml
-        from haptic_bringup.graph_spec import share_dir
+        from haptic_bringup.graph_spec import load_graph, share_dir
 
-        graph = yaml.safe_load((share_dir("haptic_bringup") / "graphs/glance.yaml").read_text())
-        sim = next(n for n in graph["nodes"] if n["name"] == "haptic_sim")
+        sim = next(n for n in load_graph("glance").nodes if n.name == "haptic_sim")
         self.start("haptic_sim", "haptic_sim", "sim_node",
                    params=[share_dir("haptic_sim") / "config/sim.yaml"],
-                   parameters={**sim.get("parameters", {}), **(sim_parameters or {})})
+                   parameters={**sim.parameters, **(sim_parameters or {})})
         ctrl = share_dir("haptic_glance_controller") / "config"
         self.start("cartesian_impedance_controller", "haptic_glance_controller",
                    "cartesian_controller_node",

@@ -48,7 +48,8 @@ def test_identify_object_runs_the_models_glances_through_the_graph(agent) -> Non
     assert list(feedback[-1].probabilities) == pytest.approx(list(res.probabilities))
     assert len(res.x) == len(res.phi) == len(res.outcomes) == 2
     assert all(-1 <= x <= 1 for x in res.x) and all(abs(p) <= 0.3 * math.pi for p in res.phi)
-    assert all(o <= ExecuteGlance.Result.TIMEOUT for o in res.outcomes)
+    r = ExecuteGlance.Result
+    assert all(o <= r.TIMEOUT or o == r.STALLED for o in res.outcomes)  # each one a touch
     g.spin_until(lambda: len(beliefs) >= 2, 10, "two belief updates")
     assert [b.glances_done for b in beliefs[-2:]] == [1, 2]
     assert list(beliefs[-1].probabilities) == pytest.approx(list(res.probabilities))

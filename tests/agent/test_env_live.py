@@ -116,7 +116,8 @@ def test_live_env_operator_placement_waits_for_the_confirm_service(ros_graph, ca
         assert "reset" in result
         obs, _, term, _, info = _step(env, CENTRE)  # on whatever the sim has in the zone
         assert term and info["prediction"]["target"] == env.class_names.index("cuboid")
-        assert obs["outcome"] in (R.SUCCESS, R.HIGH_FORCE, R.DEVIATION, R.NO_CONTACT, R.TIMEOUT)
+        assert obs["outcome"] in (R.SUCCESS, R.HIGH_FORCE, R.DEVIATION, R.NO_CONTACT, R.TIMEOUT,
+                                  R.STALLED)
     finally:
         env.close()
 

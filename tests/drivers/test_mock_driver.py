@@ -97,7 +97,8 @@ def test_the_unchanged_nodes_identify_objects_through_the_mock_driver(ros_graph)
                                    timeout=120)
         assert status == GoalStatus.STATUS_SUCCEEDED and res.success, res.message
         assert res.label == obj, res.message
-        assert all(o <= R.TIMEOUT for o in res.outcomes) and len(res.x) == 4
+        assert all(o <= R.TIMEOUT or o == R.STALLED for o in res.outcomes)
+        assert len(res.x) == 4
         assert max(res.probabilities) > 0.5 and math.isclose(sum(res.probabilities), 1,
                                                              abs_tol=1e-4)
 

@@ -4,8 +4,8 @@
 
 One panel per object; in each, columns are x (left to right) and rows phi (top: -0.3 pi), every
 `--every`-th grid point. Failed glances are drawn hatched grey with their outcome's initial
-(H = HIGH_FORCE, D = DEVIATION, N = NO_CONTACT, T = TIMEOUT). A bar chart of outcomes per object
-sits under each panel's title.
+(H = HIGH_FORCE, D = DEVIATION, N = NO_CONTACT, T = TIMEOUT, S = STALLED). A bar chart of
+outcomes per object sits under each panel's title.
 """
 
 from __future__ import annotations

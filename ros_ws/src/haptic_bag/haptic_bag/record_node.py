@@ -25,7 +25,7 @@ from collections.abc import Sequence
 import rclpy
 from haptic_common.interfaces import UnknownType, message_class
 from haptic_common.qos import adapted_qos, to_bag_qos
-from rclpy.experimental import EventsExecutor
+from haptic_common.spinning import events_executor, spin_events
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
@@ -130,10 +130,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         node.get_logger().info(f"recording to {writer.path}")
         # rclpy's EventsExecutor: the SingleThreadedExecutor rebuilt its wait set (every
         # subscription and its QoS event handlers) per message, 3x the CPU (measured)
-        executor = EventsExecutor()
-        executor.add_node(node)
-        while not (stop.is_set() or node.done.is_set()):
-            executor.spin_once(timeout_sec=0.1)
+        spin_events(events_executor(node), until=lambda: stop.is_set() or node.done.is_set())
     finally:
         writer.close()
         if node is not None:

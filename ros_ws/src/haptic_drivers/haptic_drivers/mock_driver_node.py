@@ -4,7 +4,9 @@ Publishes what the MuJoCo sim publishes (`/clock`, `joint_states`, `ft_sensor/wr
 `tactile/image`), takes `joint_impedance_command` through the same CommandGuard, serves
 `driver/info` (mode "mock"), and `sim/place_object` / `sim/info` for the recorded objects, so
 graphs, CLIs and the collector run on it unchanged. `lockstep: true` advances one cycle per
-command (as fast as the controllers allow, reproducible); `lockstep: false` runs at
+command that answers a state not answered before (as the sim: a second command with the same
+stamp only updates the command; as fast as the controllers allow, reproducible); `lockstep:
+false` runs at
 `state_rate` of wall time. One thread: nothing here blocks.
 """
 
@@ -65,6 +67,7 @@ class MockDriverNode(Node):
         self.frames = {k: str(p[k]) for k in ("world_frame", "ft_frame", "tactile_frame")}
         self.rejected = 0
         self._last_pub_wall = 0.0
+        self._stepped_stamp = -math.inf  # stamp of the last command that advanced (lockstep)
 
         qos = qos_profile_sensor_data
         self.pub_clock = self.create_publisher(
@@ -99,6 +102,11 @@ class MockDriverNode(Node):
             return
         self.robot.set_command(ok.q)
         if self.lockstep:
+            st = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+            if st:  # a stamped command answers the state of its stamp, once
+                if st <= self._stepped_stamp + 1e-9:
+                    return
+                self._stepped_stamp = st
             self._advance()
 
     def _tick(self) -> None:

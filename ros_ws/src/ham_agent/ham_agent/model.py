@@ -152,17 +152,23 @@ class HAM(nn.Module):
         m, s = mean.detach(), std.detach()
         pose = m + s * torch.randn(m.shape, generator=generator)
         if self.config.out_of_range == "resample":
-            for _ in range(self.config.resample_tries):
-                bad = pose.abs() > 1.0
-                if not bad.any():
-                    break
-                fresh = m + s * torch.randn(m.shape, generator=generator)
-                pose = torch.where(bad, fresh, pose)
+            pose = self._resample(pose, m, s, generator)
         pose = pose.clamp(-1.0, 1.0)
         # log N(pose; mean, std), written out (torch.distributions' checks cost more than
         # the whole glimpse net at this size)
         log_pi = (-0.5 * ((pose - mean) / std) ** 2 - torch.log(std) - _HALF_LOG_2PI).sum(-1)
         return pose, log_pi
+
+    def _resample(self, pose: torch.Tensor, mean: torch.Tensor, std: torch.Tensor | float,
+                  generator: torch.Generator | None) -> torch.Tensor:
+        """Draw again, up to resample_tries times, the poses outside [-1, 1]."""
+        for _ in range(self.config.resample_tries):
+            bad = pose.abs() > 1.0
+            if not bad.any():
+                break
+            pose = torch.where(bad, mean + std * torch.randn(mean.shape, generator=generator),
+                               pose)
+        return pose
 
     def propose(self, h: torch.Tensor, *, greedy: bool = False,
                 generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
@@ -321,12 +327,7 @@ class HAM(nn.Module):
                     pose = (torch.addcmul(mean, std, eps) if isinstance(std, torch.Tensor)
                             else torch.add(mean, eps, alpha=std))
                     if resample:
-                        for _ in range(c.resample_tries):
-                            bad = pose.abs() > 1.0
-                            if not bad.any():
-                                break
-                            fresh = mean + std * torch.randn(mean.shape, generator=generator)
-                            pose = torch.where(bad, fresh, pose)
+                        pose = self._resample(pose, mean, std, generator)
                     pose = pose.clamp_(-1.0, 1.0)
             poses.append(pose)
             pressure = sensor(labels, pose)

@@ -206,9 +206,7 @@ def main(argv: list[str] | None = None) -> int:
               f"collect_dataset --merge DIR1 ... DIR{shard[1]} --out {out}", flush=True)
         return 0
     try:
-        meta = _metadata(manifest, _sim_info(parts), last_run)
-        assemble(parts, spec, out, meta)
-        ds = load_dataset(out, expect=spec)
+        ds = _write(parts, spec, out, _metadata(manifest, _sim_info(parts), last_run))
     except DatasetError as exc:
         print(f"collect_dataset: error: {exc}", file=sys.stderr)
         return 1
@@ -323,8 +321,7 @@ def _merge(args) -> int:
              "rows": sum(1 for f in files.values() if f.parent == d),
              "started": m.get("started"), "last_run": m.get("last_run")}
             for d, m in zip(dirs, manifests, strict=True)]
-        assemble(files, spec, out, meta)
-        ds = load_dataset(out, expect=spec)
+        ds = _write(files, spec, out, meta)
     except DatasetError as exc:
         print(f"collect_dataset: error: {exc}", file=sys.stderr)
         return 1
@@ -425,6 +422,13 @@ def _run_workers(todo, n_phi: int, args, workers: int, parts: Path) -> int:
             w.stop()
         for s, h in old.items():
             signal.signal(s, h)
+
+
+def _write(parts, spec: DatasetSpec, out: Path, meta: dict):
+    """Assemble `parts` (a parts dir, or row -> part file) into `out` and load it back
+    validated; DatasetError names what is wrong."""
+    assemble(parts, spec, out, meta)
+    return load_dataset(out, expect=spec)
 
 
 def _metadata(manifest: dict, simulator: dict, last_run: dict) -> dict:

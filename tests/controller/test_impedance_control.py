@@ -278,3 +278,46 @@ def test_command_guard_refuses_and_times_out() -> None:
     assert not g.stale(0.4) and g.stale(0.6) and not g.stale(0.7)  # once, then forgotten
     assert g.last is None
     g.check([], [0.09, 0.0], measured=[0.0, 0.0], now=1.0)  # checked against measured again
+
+
+def test_drivers_refuse_targets_within_the_joint_limit_margin(kin: Kinematics) -> None:
+    from haptic_description.command_guard import CommandGuard
+    from haptic_description.robot import default_robot
+
+    robot = default_robot()
+    margin = float(robot.robot["joint_limit_margin"])
+    g = CommandGuard.for_robot(kin, robot)
+    np.testing.assert_allclose(g.lower, kin.lower + margin)
+    np.testing.assert_allclose(g.upper, kin.upper - margin)
+    q = robot.home.copy()
+    q[3] = kin.upper[3] - 0.5 * margin  # inside the MJCF range, inside the margin
+    with pytest.raises(ValueError, match="lwr_joint_4 target .* outside its range"):
+        g.check([], q, measured=q)
+    assert g.last is None  # nothing accepted
+
+
+def test_controller_never_sends_a_command_its_drivers_would_refuse(
+        sim: HapticSimulator, ctrl: CartesianImpedanceController) -> None:
+    """The controller checks its own commands with the drivers' guard: a motion that runs into
+    a (here artificially narrowed) joint range ends in ERROR naming the joint, and no command
+    leaves the controller after it; a target whose IK goal lies outside is refused up front."""
+    cycle(sim, ctrl, 3)  # IDLE: nothing sent; the measured pose is known
+    q0 = sim.joint_state()[0]
+    g = ctrl.command_guard
+    lower, upper = g.lower.copy(), g.upper.copy()
+    # Joint 1 (base yaw) may move only 0.02 rad from here: a 10 cm sideways move needs more.
+    g.lower[0], g.upper[0] = q0[0] - 0.02, q0[0] + 0.02
+    pos, quat = ctrl.kin.fk(q0)
+    with pytest.raises(ValueError, match="needs lwr_joint_1 at .* outside its accepted range"):
+        ctrl.set_target(pos + [0.0, 0.1, 0.0], quat, now=sim.time)
+    assert ctrl.state == State.IDLE  # refused: nothing changed
+    # A target inside the narrowed range whose straight-line path leaves it is refused in
+    # flight: widen the range for set_target's goal check only, then narrow it again.
+    g.lower[0], g.upper[0] = lower[0], upper[0]
+    ctrl.set_target(pos + [0.0, 0.1, 0.0], quat, now=sim.time)
+    g.lower[0], g.upper[0] = q0[0] - 0.02, q0[0] + 0.02
+    sent = [c for c in cycle(sim, ctrl, 60) if c is not None]
+    assert ctrl.state == State.ERROR and "refused to send its own command" in ctrl.message
+    assert "lwr_joint_1" in ctrl.message and ctrl.refused_commands == 1
+    assert all(g.lower[0] <= c.q[0] <= g.upper[0] for c in sent)  # none outside was sent
+    assert all(c is None for c in cycle(sim, ctrl, 5))  # ERROR: silent, the driver holds

@@ -135,10 +135,13 @@ def test_c2_joints_and_limits(driver) -> None:
     assert info.mode in ("sim", "mock", "hardware"), f"[C2] mode {info.mode!r}"
     assert list(info.joint_names) == list(robot.joints), \
         f"[C2] joint names {list(info.joint_names)} are not the robot's {list(robot.joints)}"
-    np.testing.assert_allclose(info.joint_lower, driver.kin.lower, atol=1e-6,
-                               err_msg="[C2] joint_lower is not the description's range")
-    np.testing.assert_allclose(info.joint_upper, driver.kin.upper, atol=1e-6,
-                               err_msg="[C2] joint_upper is not the description's range")
+    margin = float(robot.robot["joint_limit_margin"])
+    np.testing.assert_allclose(info.joint_lower, driver.kin.lower + margin, atol=1e-6,
+                               err_msg="[C2] joint_lower is not the description's range + "
+                                       "robot.yaml's joint_limit_margin")
+    np.testing.assert_allclose(info.joint_upper, driver.kin.upper - margin, atol=1e-6,
+                               err_msg="[C2] joint_upper is not the description's range - "
+                                       "robot.yaml's joint_limit_margin")
     np.testing.assert_allclose(info.max_stiffness, robot.impedance.max_stiffness,
                                err_msg="[C2] max_stiffness is not robot.yaml's")
     np.testing.assert_allclose(info.max_damping, robot.impedance.max_damping,

@@ -15,6 +15,10 @@ robot:
   # measured position) in one cycle; a larger jump is rejected, never clamped (the stack's
   # glances step at most 0.063 rad, at a force stop; 0.15 rad/cycle = 19 rad/s).
   max_command_step: 0.15
+  # rad: targets closer than this to a joint's range (the MJCF's) are rejected by every driver
+  # and never sent by the controller (the glance workspace keeps >= 0.35 rad from every limit:
+  # zone_2, x = 1, phi = 0.12 pi, joint 4, over both zones' 11 x 11 x 2 pose grid).
+  joint_limit_margin: 0.05
   # s (wall): a driver that gets no command for this long holds the measured position
   command_timeout: 0.5
   base_body: lwr_base                   # robot base frame (REP-105 style: lwr_base)

@@ -3,8 +3,10 @@ clamp. One algorithm for every driver (the MuJoCo sim, the mock driver, a hardwa
 the conformance suite tests the same rules everywhere.
 
 A command is accepted only if its joint names are the robot's (any order, or none: the robot's
-order), its position has one finite value per joint inside the joint range, it moves no joint
-further than ``max_step`` from the last accepted target (the first: from the measured position),
+order), its position has one finite value per joint inside the joint range less the robot's
+``joint_limit_margin`` (``for_robot``: the MJCF range, narrowed), it moves no joint
+further than ``max_step`` from both the last accepted target and the measured position (when
+given),
 its stiffness/damping (if given) are finite, >= 0 and within the robot's maxima, and it asks for
 no feed-forward torque. Anything else raises ValueError and leaves the guard unchanged.
 ``stale(now)`` says when the accepted stream stopped for ``timeout`` s: the driver then holds
@@ -42,10 +44,15 @@ class CommandGuard:
 
     @classmethod
     def for_robot(cls, kin, robot) -> CommandGuard:
-        """The guard of a robot (RobotConfig) with the joint ranges of its MJCF (Kinematics)."""
-        imp = robot.impedance
-        return cls(robot.joints, kin.lower, kin.upper, imp.max_stiffness, imp.max_damping,
-                   float(robot.robot["max_command_step"]), float(robot.robot["command_timeout"]))
+        """The guard of a robot (RobotConfig): the joint ranges of its MJCF (Kinematics) less
+        its ``joint_limit_margin``, its gain maxima, step and timeout (robot.yaml)."""
+        imp, r = robot.impedance, robot.robot
+        margin = float(r["joint_limit_margin"])
+        lower, upper = np.asarray(kin.lower) + margin, np.asarray(kin.upper) - margin
+        if not (margin >= 0.0 and np.all(lower < upper)):
+            raise ValueError(f"joint_limit_margin {margin} must be >= 0 and leave every range open")
+        return cls(robot.joints, lower, upper, imp.max_stiffness, imp.max_damping,
+                   float(r["max_command_step"]), float(r["command_timeout"]))
 
     def describe(self, info) -> None:
         """Fill the limit fields of a haptic_msgs/GetDriverInfo response (any object with them)."""
@@ -96,14 +103,19 @@ class CommandGuard:
             j = int(np.argmax(bad))
             raise ValueError(f"{self.joints[j]} target {q[j]:.4f} rad is outside its range "
                              f"[{self.lower[j]:.4f}, {self.upper[j]:.4f}]")
-        ref = self.last if self.last is not None else (
-            None if measured is None else np.asarray(measured, dtype=float))
-        if ref is not None:
-            jump = np.abs(q - ref)
-            if jump.max() > self.max_step:
-                j = int(np.argmax(jump))
-                raise ValueError(f"{self.joints[j]} target jumps {jump[j]:.4f} rad in one cycle "
-                                 f"(max {self.max_step:g})")
+        # A jump is a target far from both the last accepted one and where the joint is: a
+        # target at the measured position (a hold after a collision pushed the arm away from
+        # its command) is always a safe step, and refusing it would leave the driver pressing
+        # on towards the old target with no way back.
+        jump = np.full(n, np.inf)
+        for ref in (self.last, measured):
+            if ref is not None:
+                jump = np.minimum(jump, np.abs(q - np.asarray(ref, dtype=float)))
+        if (self.last is not None or measured is not None) and jump.max() > self.max_step:
+            j = int(np.argmax(jump))
+            raise ValueError(f"{self.joints[j]} target jumps {jump[j]:.4f} rad in one cycle "
+                             f"from the last target and the measured position "
+                             f"(max {self.max_step:g})")
         k, d = field(stiffness, "stiffness"), field(damping, "damping")
         for what, v, vmax in (("stiffness", k, self.max_stiffness),
                               ("damping", d, self.max_damping)):

@@ -99,9 +99,10 @@ class MockDriverNode(Node):
             self.rejected += 1
             self.get_logger().error(f"rejected joint command (holding the last one): {exc}",
                                     throttle_duration_sec=1.0)
-            return
-        self.robot.set_command(ok.q)
-        if self.lockstep:
+            ok = None
+        if ok is not None:
+            self.robot.set_command(ok.q)
+        if self.lockstep:  # a refused command answers its state too: hold, and time goes on
             st = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
             if st:  # a stamped command answers the state of its stamp, once
                 if st <= self._stepped_stamp + 1e-9:

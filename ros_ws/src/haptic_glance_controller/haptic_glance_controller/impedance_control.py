@@ -31,6 +31,12 @@ sequence (fast then slow descent) keeps one tare, so a target that follows a for
 again at once instead of re-taring with the contact force included. Here, not in a node: the
 stop must run in every loop that runs this controller (node, plain loop, benchmarks).
 
+Own command guard: every command is checked, before it is returned, by the drivers' own
+algorithm (haptic_description.command_guard: joint range less the robot's margin, max step per
+cycle, gain maxima). One that fails is never sent: the controller enters ERROR naming the joint
+(``refused_commands`` counts them), and the driver holds its last command. A target whose IK goal
+lies outside that range is refused by ``set_target``.
+
 Every new target starts from the measured position (not the previous desired one), so
 retargeting in contact (e.g. Go Up after a tactile event) never presses harder than the actual
 penetration; its orientation starts from the commanded one unless they differ by more than
@@ -52,6 +58,7 @@ from typing import Any
 
 import numpy as np
 from haptic_common.validation import finite_vector
+from haptic_description.command_guard import CommandGuard
 from haptic_description.kinematics import Kinematics, orientation_error
 from haptic_description.robot import default_robot
 
@@ -241,6 +248,10 @@ class CartesianImpedanceController:
         if len(p.stiffness) != kin.n:
             raise ValueError(f"params have {len(p.stiffness)} joints, the robot has {kin.n}")
         kin.damping = p.ik_damping
+        drv = CommandGuard.for_robot(kin, default_robot())
+        self.command_guard = CommandGuard(drv.joints, drv.lower, drv.upper, p.max_stiffness,
+                                          p.max_damping, drv.max_step)
+        self.refused_commands = 0  # own commands that failed command_guard (never sent)
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -248,6 +259,7 @@ class CartesianImpedanceController:
         """Forget everything: IDLE, no command, no joint state."""
         self.state = State.IDLE
         self.message = ""
+        self.command_guard.reset()
         self.last_event: DeviationEvent | None = None
         self._q_meas: np.ndarray | None = None
         self._t_meas = -math.inf
@@ -326,10 +338,17 @@ class CartesianImpedanceController:
             raise ValueError("no joint state received yet")
         if now - self._t_meas > p.state_timeout:
             raise ValueError(f"joint state is stale ({now - self._t_meas:.3f} s old)")
-        _, ok = self.kin.ik(goal_p, goal_q, self._q_meas, max_iter=200,
-                            tol_pos=p.ik_tol_pos, tol_rot=p.ik_tol_rot)
+        q_goal, ok = self.kin.ik(goal_p, goal_q, self._q_meas, max_iter=200,
+                                 tol_pos=p.ik_tol_pos, tol_rot=p.ik_tol_rot)
         if not ok:
             raise ValueError(f"target {goal_p.round(4).tolist()} is not reachable (IK failed)")
+        g = self.command_guard
+        out = (q_goal < g.lower) | (q_goal > g.upper)
+        if out.any():
+            j = int(np.argmax(out))
+            raise ValueError(f"target {goal_p.round(4).tolist()} needs {g.joints[j]} at "
+                             f"{q_goal[j]:.3f} rad, outside its accepted range "
+                             f"[{g.lower[j]:.3f}, {g.upper[j]:.3f}] (joint_limit_margin)")
         start_p, start_q = self.kin.fk(self._q_meas)
         if self._cmd_pose is not None and self.state != State.ERROR and np.linalg.norm(
                 orientation_error(self._cmd_pose[1], start_q)) <= p.restart_orientation_tolerance:
@@ -476,11 +495,18 @@ class CartesianImpedanceController:
 
     def _error(self, reason: str) -> None:
         self.state, self.message = State.ERROR, reason
+        self.command_guard.reset()  # after an error the next command is checked vs measured
 
-    def _command(self, event: DeviationEvent | None = None) -> Command:
+    def _command(self, event: DeviationEvent | None = None) -> Command | None:
         if self.state != State.MOVING:
             self._q_send = self._q_cmd  # no lead while holding
         assert self._q_send is not None and self._cmd_pose is not None
+        try:
+            self.command_guard.check((), self._q_send, self._k, self._d, measured=self._q_meas)
+        except ValueError as exc:
+            self.refused_commands += 1
+            self._error(f"refused to send its own command: {exc}")
+            return None
         return Command(self._q_send.copy(), self._k.copy(), self._d.copy(),
                        self._cmd_pose[0].copy(), self._cmd_pose[1].copy(), event)
 

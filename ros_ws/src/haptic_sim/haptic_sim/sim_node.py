@@ -281,7 +281,7 @@ class SimNode(Node):
 
     def _lockstep_command(self) -> bool:
         """Wait for the next queued work; True when it was a command that makes a step (see
-        the module docstring), False for a service call, a refused command, a command for a
+        the module docstring), False for a service call, a command (good or refused) for a
         state already answered, or nothing for lockstep_republish_period (then the held state
         is published again, same stamps)."""
         try:
@@ -289,9 +289,11 @@ class SimNode(Node):
         except queue.Empty:
             self.publish_state(with_tactile=True)
             return False
-        applied = self._run_action(fn, fut)
-        if fut is not None or not applied:
+        self._run_action(fn, fut)
+        if fut is not None:
             return False
+        # A refused command still answers its state: the driver holds the last good command
+        # and time goes on (a frozen clock would stall the whole graph on one bad command).
         if stamp:  # a stamped command answers the state of its stamp
             if stamp <= self._stepped_stamp + 1e-9:
                 return False

@@ -3,21 +3,27 @@
     ham_train --glances 4                    # one model -> models/ham_g4.pt (+ .metrics.json)
     ham_train --all                          # 1..10 glances, learned and random-pose policies
     ham_train --glances 4 --random-policy    # the random-pose baseline of the same architecture
+    ham_train --glances 2 4 --jobs 2         # several models, in parallel processes
 
 Every `eval_every` steps the current policy is evaluated on `eval_batches` batches in which
 every object appears equally often (the paper's protocol; poses sampled from the policy, with
 their own fixed seed so evaluations are comparable), reporting the accuracy after each glance.
+
+Interrupted runs resume: see EPILOG (`ham_train --help`) and `train`.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import hashlib
 import json
 import math
+import signal
 import sys
+import threading
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any, Protocol
@@ -25,7 +31,13 @@ from typing import Any, Protocol
 import torch
 import yaml
 
-from .checkpoint import save_checkpoint
+from .checkpoint import (
+    CheckpointError,
+    atomic_save,
+    atomic_write_text,
+    load_checkpoint,
+    save_checkpoint,
+)
 from .dataset import DatasetError, GlanceDataset, load_dataset
 from .lookup import GlanceTable
 from .model import GRADIENT_MODES, HAM, MATMUL_DTYPES, HamConfig, ham_loss
@@ -137,6 +149,21 @@ class Trainer:
     def sensor(self, labels: torch.Tensor, pose: torch.Tensor) -> torch.Tensor:
         return self.table.lookup(labels, pose)
 
+    def state_dict(self) -> dict[str, Any]:
+        """Everything the next steps depend on: the step (the learning rate is a function of
+        it), weights, optimiser state and both generators (the batches' and torch's global
+        one), as tensors and plain values (loadable with `weights_only=True`)."""
+        return {"step": self.step_count, "model": self.model.state_dict(),
+                "optimizer": self.opt.state_dict(), "generator": self.gen.get_state(),
+                "torch_rng": torch.get_rng_state()}
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        self.model.load_state_dict(state["model"], strict=True)
+        self.opt.load_state_dict(state["optimizer"])
+        self.gen.set_state(state["generator"])
+        torch.set_rng_state(state["torch_rng"])
+        self.step_count = int(state["step"])
+
     def lr(self) -> float:
         tc = self.tc
         return max(tc.lr * tc.lr_decay ** (self.step_count // tc.lr_decay_steps), tc.lr_min)
@@ -220,34 +247,170 @@ def evaluate_policy(model: HAM, table: GlanceTable, glances: int, random_policy:
             "accuracy_per_object": (per_class / (total / n_cls)).tolist(), "episodes": total}
 
 
+RESUME_FORMAT = "ham-train-resume"
+RESUME_VERSION = 1
+
+
+class ResumeError(ValueError):
+    """A resume file that cannot be used: damaged, or of a run with other inputs."""
+
+
+class TrainingInterrupted(Exception):
+    """Training stopped by a Ctrl-C (or `stop`) between two steps; the resume file (if any)
+    holds the state after `step`."""
+
+    def __init__(self, step: int, resume: str | None) -> None:
+        super().__init__(step, resume)
+        self.step, self.resume = step, resume
+
+    def __str__(self) -> str:
+        return f"interrupted at step {self.step}; rerun the same command to resume"
+
+
+def resume_path(ckpt: Path) -> Path:
+    return ckpt.with_suffix(".resume")
+
+
+def fingerprint(dataset_sha256: str, model_cfg: HamConfig, tc: TrainConfig) -> dict[str, Any]:
+    """What a run's result depends on: a resume file or a finished checkpoint is only used
+    by a run with the same fingerprint."""
+    return {"dataset_sha256": dataset_sha256, "model": model_cfg.to_dict(),
+            "training": asdict(tc), "torch": str(torch.__version__)}
+
+
+def _differences(old: Any, new: Mapping[str, Any], prefix: str = "") -> list[str]:
+    if not isinstance(old, Mapping):
+        return [f"{prefix or 'fingerprint'}: {old!r} in the file"]
+    out = []
+    for k in sorted(set(old) | set(new)):
+        a, b = old.get(k, "(none)"), new.get(k, "(none)")
+        if isinstance(a, Mapping) and isinstance(b, Mapping):
+            out += _differences(a, b, f"{prefix}{k}.")
+        elif a != b:
+            out.append(f"{prefix}{k}: {a!r} in the file, {b!r} now")
+    return out
+
+
+def load_resume(path: Path, fp: Mapping[str, Any]) -> dict[str, Any]:
+    """The resume file at `path`, checked (format, fingerprint `fp`, keys); ResumeError
+    naming the file otherwise."""
+    hint = "delete it or rerun with --restart"
+    try:
+        blob = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # zip/pickle errors of a truncated or foreign file
+        why = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:160]
+        raise ResumeError(f"{path}: not a loadable resume file ({why}); {hint}") from exc
+    if not isinstance(blob, dict) or blob.get("format") != RESUME_FORMAT:
+        raise ResumeError(f"{path}: not a {RESUME_FORMAT} file; {hint}")
+    if blob.get("version") != RESUME_VERSION:
+        raise ResumeError(f"{path}: resume file version {blob.get('version')!r} != "
+                          f"{RESUME_VERSION}; {hint}")
+    diff = _differences(blob.get("fingerprint"), fp)
+    if diff:
+        raise ResumeError(f"{path}: resume file of a run with other inputs "
+                          f"({'; '.join(diff)}); rerun with --restart to discard it")
+    st = blob.get("trainer")
+    ok = (isinstance(st, dict) and isinstance(st.get("step"), int)
+          and 0 < st["step"] < fp["training"]["steps"]
+          and all(k in st for k in ("model", "optimizer", "generator", "torch_rng"))
+          and isinstance(blob.get("curve"), list)
+          and all(isinstance(blob.get(k), float)
+                  for k in ("running", "train_seconds", "wall_seconds")))
+    if not ok:
+        raise ResumeError(f"{path}: resume file malformed; {hint}")
+    return blob
+
+
+def _save_resume(path: Path, fp: Mapping[str, Any], trainer: Trainer, curve: list,
+                 running: float, train_s: float, wall_s: float) -> None:
+    atomic_save({"format": RESUME_FORMAT, "version": RESUME_VERSION, "fingerprint": dict(fp),
+                 "trainer": trainer.state_dict(), "curve": curve, "running": float(running),
+                 "train_seconds": float(train_s), "wall_seconds": float(wall_s)}, path)
+
+
+@contextlib.contextmanager
+def sigint_flag(on_interrupt: Callable[[], None] | None = None) -> Iterator[Callable[[], bool]]:
+    """While active (main thread only), the first SIGINT sets a flag (read with the yielded
+    callable) and calls `on_interrupt`; a second one raises KeyboardInterrupt at once."""
+    flag = [False]
+    if threading.current_thread() is not threading.main_thread():
+        yield lambda: flag[0]
+        return
+
+    def handler(signum: int, frame: Any) -> None:
+        if flag[0]:
+            raise KeyboardInterrupt
+        flag[0] = True
+        if on_interrupt is not None:
+            on_interrupt()
+
+    previous = signal.signal(signal.SIGINT, handler)
+    try:
+        yield lambda: flag[0]
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def train(ds: GlanceDataset, model_cfg: HamConfig, tc: TrainConfig, out: Path | None,
-          progress: bool = True) -> dict[str, Any]:
-    """Train one model; write its checkpoint and metrics next to `out` (if given)."""
+          progress: bool = True, *, restart: bool = False,
+          stop: Callable[[], bool] | None = None) -> dict[str, Any]:
+    """Train one model; write its checkpoint and metrics next to `out` (if given).
+
+    With `out`, training resumes from `resume_path(out)` if there is one (`restart`
+    deletes it first; ResumeError if it is damaged or of other inputs), writes it at every
+    evaluation, and removes it once the checkpoint is written. A SIGINT (main thread), or
+    `stop()` returning true, ends the run between two steps: the state goes to the resume
+    file and TrainingInterrupted is raised.
+    """
     from tqdm import tqdm
 
+    fp = fingerprint(dataset_digest(ds), model_cfg, tc)
+    resume = resume_path(Path(out)) if out is not None else None
     trainer = Trainer(GlanceTable(ds), model_cfg, tc)
     curve: list[dict[str, Any]] = []
-    t0 = time.perf_counter()
-    train_s = 0.0
+    running, train_s, wall0 = 0.0, 0.0, 0.0
+    if resume is not None and restart:
+        resume.unlink(missing_ok=True)
+    if resume is not None and resume.exists():
+        blob = load_resume(resume, fp)
+        try:
+            trainer.load_state_dict(blob["trainer"])
+        except (KeyError, TypeError, ValueError, RuntimeError) as exc:
+            raise ResumeError(f"{resume}: resume state does not fit the model ({exc}); "
+                              f"delete it or rerun with --restart") from exc
+        curve, running = blob["curve"], blob["running"]
+        train_s, wall0 = blob["train_seconds"], blob["wall_seconds"]
+        print(f"ham_train: {Path(out).name}: resuming from step {trainer.step_count} "
+              f"({resume})", flush=True)
+    t0 = time.perf_counter() - wall0
     label = f"{'random' if tc.random_policy else 'ham'} {tc.glances} glances"
-    bar = tqdm(total=tc.steps, desc=label, unit="step", disable=not progress,
-               dynamic_ncols=True, smoothing=0.1)
-    running = 0.0
-    for s in range(1, tc.steps + 1):
-        t_step = time.perf_counter()
-        stats = trainer.step()
-        train_s += time.perf_counter() - t_step
-        running = 0.98 * running + 0.02 * stats["reward"] if s > 1 else stats["reward"]
-        bar.update(1)
-        if s % tc.eval_every == 0 or s == tc.steps:
-            # the learning curve in the training's matmul dtype, the final model in float32
-            # (what the agent runs and ham_eval reports)
-            mm = "float32" if s == tc.steps else tc.matmul
-            ev = trainer.evaluate(matmul=mm)
-            curve.append({"step": s, **ev, "matmul": mm, "lr": trainer.lr(), "loss": stats["loss"],
-                          "train_reward": running, "wall_s": time.perf_counter() - t0})
-            bar.set_postfix(acc=f"{ev['accuracy']:.3f}", lr=f"{trainer.lr():.1e}")
-    bar.close()
+    bar = tqdm(total=tc.steps, initial=trainer.step_count, desc=label, unit="step",
+               disable=not progress, dynamic_ncols=True, smoothing=0.1)
+    with sigint_flag() as interrupted, contextlib.closing(bar):
+        for s in range(trainer.step_count + 1, tc.steps + 1):
+            if interrupted() or (stop is not None and stop()):
+                done = trainer.step_count
+                if resume is not None and done > 0:
+                    _save_resume(resume, fp, trainer, curve, running, train_s,
+                                 time.perf_counter() - t0)
+                raise TrainingInterrupted(done, str(resume) if resume and done else None)
+            t_step = time.perf_counter()
+            stats = trainer.step()
+            train_s += time.perf_counter() - t_step
+            running = 0.98 * running + 0.02 * stats["reward"] if s > 1 else stats["reward"]
+            bar.update(1)
+            if s % tc.eval_every == 0 or s == tc.steps:
+                # the learning curve in the training's matmul dtype, the final model in
+                # float32 (what the agent runs and ham_eval reports)
+                mm = "float32" if s == tc.steps else tc.matmul
+                ev = trainer.evaluate(matmul=mm)
+                curve.append({"step": s, **ev, "matmul": mm, "lr": trainer.lr(),
+                              "loss": stats["loss"], "train_reward": running,
+                              "wall_s": time.perf_counter() - t0})
+                bar.set_postfix(acc=f"{ev['accuracy']:.3f}", lr=f"{trainer.lr():.1e}")
+                if resume is not None and s < tc.steps:
+                    _save_resume(resume, fp, trainer, curve, running, train_s,
+                                 time.perf_counter() - t0)
     final = curve[-1]
     metrics = {"policy": "random" if tc.random_policy else "learned", "glances": tc.glances,
                "training": asdict(tc), "model": model_cfg.to_dict(),
@@ -255,13 +418,15 @@ def train(ds: GlanceDataset, model_cfg: HamConfig, tc: TrainConfig, out: Path | 
                            "entries": ds.size},
                "train_seconds": train_s, "wall_seconds": time.perf_counter() - t0,
                "steps_per_second": tc.steps / train_s, "final": final, "curve": curve,
-               "torch": torch.__version__}
+               "torch": torch.__version__, "fingerprint": fp}
     if out is not None:
         meta = {k: metrics[k] for k in ("policy", "glances", "dataset", "train_seconds")}
         meta.update(step=tc.steps, accuracy=final["accuracy"], objects=list(ds.objects),
-                    training=asdict(tc))
+                    training=asdict(tc), fingerprint=fp)
+        atomic_write_text(metrics_path(out), json.dumps(metrics, indent=1))
         save_checkpoint(out, trainer.model, meta)
-        metrics_path(out).write_text(json.dumps(metrics, indent=1))
+        if resume is not None:
+            resume.unlink(missing_ok=True)
     metrics["model_obj"] = trainer.model
     return metrics
 
@@ -270,9 +435,37 @@ def metrics_path(ckpt: Path) -> Path:
     return ckpt.with_suffix(".metrics.json")
 
 
-def _train_job(ds: GlanceDataset, model_cfg: HamConfig, tc: TrainConfig, out: Path) -> dict:
+def finished_metrics(ckpt: Path, fp: Mapping[str, Any]) -> dict[str, Any] | None:
+    """The metrics of a finished model at `ckpt` trained with fingerprint `fp`, or None
+    (no checkpoint, no metrics, either damaged, or other inputs)."""
+    try:
+        _, meta = load_checkpoint(ckpt)
+        m = json.loads(metrics_path(ckpt).read_text())
+    except (CheckpointError, OSError, ValueError):
+        return None
+    fp = json.loads(json.dumps(fp))  # as the metrics file has it (tuples -> lists)
+    if meta.get("fingerprint") != fp or not isinstance(m, dict) or m.get("fingerprint") != fp:
+        return None
+    return m
+
+
+_STOP: Any = None  # a worker's multiprocessing Event: the parent was interrupted
+
+
+def _worker_init(stop: Any) -> None:
+    global _STOP
+    _STOP = stop
+    # idle workers ignore Ctrl-C; the parent sets `stop`, a training worker also catches it
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _train_job(ds: GlanceDataset, model_cfg: HamConfig, tc: TrainConfig, out: Path,
+               restart: bool) -> dict:
     """One model in a worker process (no per-step bar: several run at once)."""
-    m = train(ds, model_cfg, tc, out, progress=False)
+    if _STOP is not None and _STOP.is_set():
+        return {"not_started": True}
+    m = train(ds, model_cfg, tc, out, progress=False, restart=restart,
+              stop=_STOP.is_set if _STOP is not None else None)
     m.pop("model_obj")
     return m
 
@@ -287,11 +480,26 @@ def model_name(glances: int, random_policy: bool) -> str:
     return f"{'random' if random_policy else 'ham'}_g{glances:02d}.pt"
 
 
+EPILOG = """interrupting and resuming:
+  At every evaluation (training.eval_every steps) and at a Ctrl-C the training state is
+  written to <checkpoint stem>.resume beside the checkpoint (e.g. models/ham_g04.resume).
+  Ctrl-C stops between two steps ("interrupted at step N"); the same command run again
+  resumes each model from its resume file and ends with the weights and learning curve of
+  an uninterrupted run. A resume file of other inputs (dataset, model or training config,
+  torch version) is refused; --restart discards it. Models whose checkpoint and metrics
+  were made with the same inputs are skipped (--restart retrains them), so a rerun of
+  --all (make models) after an interrupt only finishes what was left.
+"""
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="ham_train", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="ham_train", description=__doc__.split("\n")[0],
+                                     epilog=EPILOG,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--dataset", default=None, help="dataset file (default: shipped)")
     parser.add_argument("--config", default=None, help="ham.yaml (default: installed)")
-    parser.add_argument("--glances", type=int, default=None)
+    parser.add_argument("--glances", type=int, nargs="+", default=None,
+                        help="glance count(s) to train (several: --out is a directory)")
     parser.add_argument("--steps", type=int, default=None)
     parser.add_argument("--seed", type=int, default=None)
     parser.add_argument("--random-policy", action="store_true", default=None)
@@ -302,10 +510,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--all", action="store_true",
                         help="train 1..10 glances with the learned and the random policy")
     parser.add_argument("--out", default=None,
-                        help="checkpoint file (one model) or directory (--all); default: "
+                        help="checkpoint file (one model) or directory (several); default: "
                              "the package's models/")
     parser.add_argument("--jobs", type=int, default=1,
                         help="models trained in parallel processes (one CPU thread each)")
+    parser.add_argument("--restart", action="store_true",
+                        help="discard resume files and retrain finished models: start over")
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
     try:
@@ -313,39 +523,68 @@ def main(argv: list[str] | None = None) -> int:
         model_cfg = HamConfig.from_config(cfg)
         ds = load_dataset(args.dataset or default_dataset_path())
         jobs = ([(n, r) for r in (False, True) for n in range(1, 11)] if args.all
-                else [(args.glances, args.random_policy)])
+                else [(n, args.random_policy) for n in dict.fromkeys(args.glances or [None])])
         tcs = [TrainConfig.from_config(cfg, glances=n, steps=args.steps, seed=args.seed,
                                        random_policy=r, gradient=args.gradient,
                                        matmul=args.matmul) for n, r in jobs]
     except (DatasetError, ValueError, OSError) as exc:
         print(f"ham_train: error: {exc}", file=sys.stderr)
         return 2
-    out_dir = Path(args.out) if args.out and (args.all or Path(args.out).is_dir()) \
+    several = len(tcs) > 1
+    out_dir = Path(args.out) if args.out and (several or Path(args.out).is_dir()) \
         else default_models_dir()
 
     def target(tc: TrainConfig) -> Path:
-        if args.out and not args.all and not Path(args.out).is_dir():
+        if args.out and not several and not Path(args.out).is_dir():
             return Path(args.out)
         return out_dir / model_name(tc.glances, tc.random_policy)
 
-    if args.jobs > 1 and len(tcs) > 1:
-        import concurrent.futures as cf
-        import multiprocessing as mp
+    # before any training: skip what is finished, refuse resume files of other inputs
+    digest = dataset_digest(ds)
+    todo = []
+    for tc in tcs:
+        fp, out = fingerprint(digest, model_cfg, tc), target(tc)
+        done = None if args.restart else finished_metrics(out, fp)
+        if done is not None:
+            with contextlib.suppress(ResumeError, OSError):
+                load_resume(resume_path(out), fp)  # a stale one of this very run
+                resume_path(out).unlink()
+            print(f"ham_train: {out.name}: already trained with these inputs (accuracy "
+                  f"{done['final']['accuracy']:.4f} after {done['training']['steps']} steps); "
+                  f"skipped (--restart retrains)", flush=True)
+            continue
+        if not args.restart and resume_path(out).exists():
+            try:
+                load_resume(resume_path(out), fp)
+            except ResumeError as exc:
+                print(f"ham_train: error: {exc}", file=sys.stderr)
+                return 2
+        todo.append(tc)
 
-        from tqdm import tqdm
-
-        tcs.sort(key=lambda tc: -tc.glances)  # longest first: the pool stays busy
-        with cf.ProcessPoolExecutor(args.jobs, mp_context=mp.get_context("spawn")) as pool:
-            futs = {pool.submit(_train_job, ds, model_cfg, tc, target(tc)): tc for tc in tcs}
-            with tqdm(total=len(futs), desc="models", unit="model") as bar:
-                for fut in cf.as_completed(futs):
-                    tc = futs[fut]
-                    bar.write(_line(target(tc), fut.result()))
-                    bar.update(1)
-    else:
-        for tc in tcs:
-            m = train(ds, model_cfg, tc, target(tc), progress=not args.no_progress)
-            print(_line(target(tc), m), flush=True)
+    stopped: list[str] = []
+    try:
+        if args.jobs > 1 and len(todo) > 1:
+            _run_pool(args.jobs, ds, model_cfg, todo, target, args.restart, stopped)
+        else:
+            for i, tc in enumerate(todo):
+                try:
+                    m = train(ds, model_cfg, tc, target(tc), progress=not args.no_progress,
+                              restart=args.restart)
+                except TrainingInterrupted as exc:
+                    stopped.append(f"ham_train: {target(tc).name}: {exc}")
+                    if todo[i + 1:]:
+                        stopped.append("ham_train: not started: " + ", ".join(
+                            target(t).name for t in todo[i + 1:]))
+                    break
+                print(_line(target(tc), m), flush=True)
+    except ResumeError as exc:
+        print(f"ham_train: error: {exc}", file=sys.stderr)
+        return 2
+    if stopped:
+        print("\n".join(stopped), file=sys.stderr)
+        if several:
+            print("ham_train: interrupted; rerun the same command to resume", file=sys.stderr)
+        return 130
     if args.all:
         from .evaluate import evaluate_dir, results_table
 
@@ -353,6 +592,48 @@ def main(argv: list[str] | None = None) -> int:
         (out_dir / "summary.md").write_text(table + "\n")
         print(table)
     return 0
+
+
+def _run_pool(jobs: int, ds: GlanceDataset, model_cfg: HamConfig, tcs: list[TrainConfig],
+              target: Callable[[TrainConfig], Path], restart: bool, stopped: list[str]) -> None:
+    """Train `tcs` in `jobs` worker processes. A Ctrl-C sets the workers' stop event: each
+    running model writes its resume file and stops, the ones not started do not start;
+    their lines go to `stopped`."""
+    import concurrent.futures as cf
+    import multiprocessing as mp
+
+    from tqdm import tqdm
+
+    ctx = mp.get_context("spawn")
+    stop = ctx.Event()
+    tcs = sorted(tcs, key=lambda tc: -tc.glances)  # longest first: the pool stays busy
+    error: ResumeError | None = None
+    waiting: list[str] = []
+    with sigint_flag(stop.set), \
+            cf.ProcessPoolExecutor(jobs, mp_context=ctx, initializer=_worker_init,
+                                   initargs=(stop,)) as pool:
+        futs = {pool.submit(_train_job, ds, model_cfg, tc, target(tc), restart): tc
+                for tc in tcs}
+        with tqdm(total=len(futs), desc="models", unit="model") as bar:
+            for fut in cf.as_completed(futs):
+                name = target(futs[fut]).name
+                try:
+                    m = fut.result()
+                except TrainingInterrupted as exc:
+                    stopped.append(f"ham_train: {name}: {exc}")
+                    continue
+                except ResumeError as exc:
+                    error = error or exc
+                    continue
+                if m.get("not_started"):
+                    waiting.append(name)
+                    continue
+                bar.write(_line(target(futs[fut]), m))
+                bar.update(1)
+    if waiting:
+        stopped.append(f"ham_train: not started: {', '.join(sorted(waiting))}")
+    if error is not None:
+        raise error
 
 
 if __name__ == "__main__":

@@ -291,7 +291,7 @@ def test_drivers_refuse_targets_within_the_joint_limit_margin(kin: Kinematics) -
     np.testing.assert_allclose(g.upper, kin.upper - margin)
     q = robot.home.copy()
     q[3] = kin.upper[3] - 0.5 * margin  # inside the MJCF range, inside the margin
-    with pytest.raises(ValueError, match="lwr_joint_4 target .* outside its range"):
+    with pytest.raises(ValueError, match=r"lwr_joint_4 target .* outside its range"):
         g.check([], q, measured=q)
     assert g.last is None  # nothing accepted
 
@@ -308,13 +308,13 @@ def test_controller_never_sends_a_command_its_drivers_would_refuse(
     # Joint 1 (base yaw) may move only 0.02 rad from here: a 10 cm sideways move needs more.
     g.lower[0], g.upper[0] = q0[0] - 0.02, q0[0] + 0.02
     pos, quat = ctrl.kin.fk(q0)
-    with pytest.raises(ValueError, match="needs lwr_joint_1 at .* outside its accepted range"):
-        ctrl.set_target(pos + [0.0, 0.1, 0.0], quat, now=sim.time)
+    with pytest.raises(ValueError, match=r"needs lwr_joint_1 at .* outside its accepted range"):
+        ctrl.set_target(pos + np.array([0.0, 0.1, 0.0]), quat, now=sim.time)
     assert ctrl.state == State.IDLE  # refused: nothing changed
     # A target inside the narrowed range whose straight-line path leaves it is refused in
     # flight: widen the range for set_target's goal check only, then narrow it again.
     g.lower[0], g.upper[0] = lower[0], upper[0]
-    ctrl.set_target(pos + [0.0, 0.1, 0.0], quat, now=sim.time)
+    ctrl.set_target(pos + np.array([0.0, 0.1, 0.0]), quat, now=sim.time)
     g.lower[0], g.upper[0] = q0[0] - 0.02, q0[0] + 0.02
     sent = [c for c in cycle(sim, ctrl, 60) if c is not None]
     assert ctrl.state == State.ERROR and "refused to send its own command" in ctrl.message

@@ -18,16 +18,18 @@ from __future__ import annotations
 import sys
 import threading
 import time
+import traceback
 from pathlib import Path
 
 import numpy as np
-import rclpy
 import torch
 from haptic_common.messages import msg_to_image
 from haptic_common.spinning import (
     ActionRejected,
     SafeActionClient,
+    build,
     helper_node,
+    init,
     run_action,
     spin_with_helper,
 )
@@ -77,8 +79,17 @@ class AgentNode(Node):
                                f"{', '.join(have) or 'none'}; policy {self.policy}")
 
     def model(self, glances: int) -> tuple[HAM, dict]:
+        """The model trained for `glances` glances; CheckpointError naming the file if it is
+        missing, damaged, or not a model that names its classes for that many glances."""
         if glances not in self._models:
-            self._models[glances] = load_checkpoint(self.models_dir / model_name(glances, False))
+            path = self.models_dir / model_name(glances, False)
+            model, meta = load_checkpoint(path)
+            if "objects" not in meta:
+                raise CheckpointError(f"{path}: meta lacks 'objects' (the class names)")
+            if meta.get("glances", glances) != glances:
+                raise CheckpointError(f"{path}: trained for {meta['glances']} glances, not "
+                                      f"{glances}")
+            self._models[glances] = model, meta
         return self._models[glances]
 
     def run_glance(self, zone: str, x: float, phi: float) -> ExecuteGlance.Result:
@@ -145,6 +156,9 @@ class AgentNode(Node):
         except (CheckpointError, GlanceFailed) as exc:
             res.success, res.message = False, str(exc)
             self.get_logger().error(res.message)
+        except Exception as exc:  # a bug must still answer the goal with what went wrong
+            res.success, res.message = False, f"internal error: {type(exc).__name__}: {exc}"
+            self.get_logger().error(f"{res.message}\n{traceback.format_exc()}")
         finally:
             self._lock.release()
         res.wall_time = time.monotonic() - t0
@@ -171,12 +185,10 @@ class AgentNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    try:
-        node = AgentNode()
-    except ValueError as exc:
-        print(f"ham_agent: error: {exc}", file=sys.stderr)
-        rclpy.try_shutdown()
+    if not init("ham_agent", args):  # a missing or malformed params file
+        return 2
+    node = build(AgentNode, "ham_agent", args)  # a bad parameter, or an unknown one in a file
+    if node is None:
         return 2
     spin_with_helper(node, node.io, "glances")
     return 0

@@ -83,7 +83,18 @@ class DatasetSpec:
     def load(cls, path: str | os.PathLike | None = None) -> DatasetSpec:
         """The spec in a YAML file (default: the installed ham_agent/config/dataset.yaml)."""
         path = Path(path) if path else default_config_path()
-        return cls.from_config(yaml.safe_load(path.read_text()))
+        try:
+            cfg = yaml.safe_load(path.read_text())
+        except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+            raise DatasetError(f"{path}: bad dataset config: "
+                               f"{' '.join(str(exc).split())}") from exc
+        if not isinstance(cfg, Mapping):
+            raise DatasetError(f"{path}: bad dataset config: expected a mapping, got "
+                               f"{type(cfg).__name__}")
+        try:
+            return cls.from_config(cfg)
+        except DatasetError as exc:
+            raise DatasetError(f"{path}: {exc}") from exc
 
     def check(self) -> None:
         if not self.objects or len(set(self.objects)) != len(self.objects):
@@ -349,7 +360,19 @@ def load_dataset(path: str | os.PathLike, expect: DatasetSpec | None = None) -> 
             absent = [k for k in need if k not in h]
             if absent:
                 raise DatasetError(f"{path}: missing arrays {absent}")
-            data = {k: h[k][()] for k in need}
+            not_arrays = [k for k in need if not isinstance(h[k], h5py.Dataset)]
+            if not_arrays:
+                raise DatasetError(f"{path}: {not_arrays} must be arrays, not groups")
+            # the grid first, then every stored array's declared shape and dtype: a damaged
+            # or foreign file must not make the loader allocate what its header claims
+            for k in ("x", "phi", "objects"):
+                if h[k].ndim != 1 or h[k].shape[0] > MAX_GRID:
+                    raise DatasetError(f"{path}: {k} must be 1-D with at most {MAX_GRID} "
+                                       f"entries, got shape {list(h[k].shape)}")
+            data = {k: h[k][()] for k in ("x", "phi", "objects")}
+            shape = (len(data["objects"]), len(data["x"]), len(data["phi"]))
+            _check_layout(str(path), {k: (h[k].shape, h[k].dtype) for k in STORED}, shape)
+            data.update({k: h[k][()] for k in STORED})
             meta_txt, digest = h.attrs.get("metadata"), h.attrs.get("content_sha256")
     except DatasetError:
         raise
@@ -359,7 +382,18 @@ def load_dataset(path: str | os.PathLike, expect: DatasetSpec | None = None) -> 
         meta = json.loads(meta_txt)
     except (TypeError, ValueError) as exc:
         raise DatasetError(f"{path}: metadata is not JSON ({exc})") from exc
-    objects = tuple(o.decode() if isinstance(o, bytes) else str(o) for o in data["objects"])
+    if not isinstance(meta, dict):
+        raise DatasetError(f"{path}: metadata must be a JSON object, got "
+                           f"{type(meta).__name__}")
+    if not all(isinstance(o, (bytes, str)) for o in data["objects"]):
+        raise DatasetError(f"{path}: objects must be strings, got {data['objects'].dtype}")
+    try:
+        objects = tuple(o.decode() if isinstance(o, bytes) else o for o in data["objects"])
+    except UnicodeDecodeError as exc:
+        raise DatasetError(f"{path}: object names are not UTF-8 ({exc})") from exc
+    if not objects or len(set(objects)) != len(objects) or not all(objects):
+        raise DatasetError(f"{path}: objects must be distinct, non-empty names, got "
+                           f"{list(objects)}")
     x, phi = np.asarray(data["x"]), np.asarray(data["phi"])
     for name, a in (("x", x), ("phi", phi)):
         if a.ndim != 1 or a.dtype != np.float64 or not np.isfinite(a).all() \
@@ -381,19 +415,30 @@ def load_dataset(path: str | os.PathLike, expect: DatasetSpec | None = None) -> 
     return GlanceDataset(x, phi, objects, *(data[k] for k in STORED), metadata=meta)
 
 
+MAX_GRID = 100_000  # entries of x, phi or objects a file may declare (the shipped: 41, 41, 4)
+LAYOUT = {"pressure": (np.float32, (TAXELS, TAXELS)), "outcome": (np.uint8, ()),
+          "wrench": (np.float32, (6,)), "sensor_pose": (np.float64, (7,)),
+          "peak_force": (np.float32, ()), "sim_time": (np.float64, ())}
+
+
+def _check_layout(where: str, arrays: Mapping[str, tuple[Sequence[int], Any]],
+                  shape: Sequence[int]) -> None:
+    """Each stored array's (shape, dtype) is the format's for a grid of `shape`."""
+    for name, (dtype, tail) in LAYOUT.items():
+        shp, dt = tuple(arrays[name][0]), np.dtype(arrays[name][1])
+        want = (*tuple(shape), *tail)
+        if shp != want or dt != dtype:
+            raise DatasetError(f"{where}: {name} is {dt}{list(shp)}, "
+                               f"expected {np.dtype(dtype)}{list(want)}")
+
+
 def _check_entries(where: str, pressure, outcome, wrench, sensor_pose, peak_force, sim_time,
                    shape: Sequence[int]) -> None:
-    shape = tuple(shape)
-    want = {"pressure": (pressure, np.float32, (*shape, TAXELS, TAXELS)),
-            "outcome": (outcome, np.uint8, shape), "wrench": (wrench, np.float32, (*shape, 6)),
-            "sensor_pose": (sensor_pose, np.float64, (*shape, 7)),
-            "peak_force": (peak_force, np.float32, shape),
-            "sim_time": (sim_time, np.float64, shape)}
-    for name, (a, dtype, shp) in want.items():
-        a = np.asarray(a)
-        if a.shape != shp or a.dtype != dtype:
-            raise DatasetError(f"{where}: {name} is {a.dtype}{list(a.shape)}, "
-                               f"expected {np.dtype(dtype)}{list(shp)}")
+    arrays = {"pressure": pressure, "outcome": outcome, "wrench": wrench,
+              "sensor_pose": sensor_pose, "peak_force": peak_force, "sim_time": sim_time}
+    arrays = {k: np.asarray(a) for k, a in arrays.items()}
+    _check_layout(where, {k: (a.shape, a.dtype) for k, a in arrays.items()}, shape)
+    for name, a in arrays.items():
         if a.dtype.kind == "f" and not np.isfinite(a).all():
             raise DatasetError(f"{where}: {name} has non-finite values")
     if (outcome >= len(OUTCOME_NAMES)).any():

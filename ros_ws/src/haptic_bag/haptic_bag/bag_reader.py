@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import yaml
 from mcap.exceptions import McapError
@@ -95,8 +96,13 @@ def cut_segments(bag: Path) -> list[CutSegment]:
            for d in sorted(bag.glob(f"*{ACTIVE_SUFFIX}")) for f in sorted(d.glob("*.mcap"))]
     meta = bag / "metadata.yaml"
     if meta.exists():
-        info = yaml.safe_load(meta.read_text()) or {}
-        listed = set(info.get("rosbag2_bagfile_information", {}).get("relative_file_paths", []))
+        try:
+            info = yaml.safe_load(meta.read_text()) or {}
+            listed = set(info.get("rosbag2_bagfile_information", {})
+                         .get("relative_file_paths", []))
+        except (yaml.YAMLError, AttributeError, TypeError, UnicodeDecodeError) as exc:
+            raise BagError(f"{meta}: not a rosbag2 metadata file "
+                           f"({' '.join(str(exc).split())})") from exc
         cut += [CutSegment(f, _recoverable(f), closed=True)
                 for f in sorted(bag.glob("*.mcap")) if f.name not in listed]
     return cut
@@ -112,11 +118,78 @@ def _check(path: Path) -> None:
                        f"killed before closing its first segment{why}")
 
 
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+def _segment_files(path: Path) -> list[Path]:
+    """The MCAP files a bag reads: the file itself, or those its metadata.yaml lists."""
+    if path.is_file():
+        return [path]
+    try:
+        info = yaml.safe_load((path / "metadata.yaml").read_text()) or {}
+        names = info["rosbag2_bagfile_information"]["relative_file_paths"]
+        return [path / str(n) for n in names]
+    except Exception:  # metadata.yaml itself is the problem: rosbags says so
+        return sorted(path.glob("*.mcap"))
+
+
+def diagnose(path: Path) -> str:
+    """Which of a bag's segment files is damaged and how ("" when none looks it)."""
+    for f in _segment_files(path):
+        if not f.is_file():
+            return f"{f.name} is missing"
+        size = f.stat().st_size
+        with f.open("rb") as fh:
+            head = fh.read(len(MCAP_MAGIC))
+            fh.seek(max(0, size - len(MCAP_MAGIC)))
+            tail = fh.read(len(MCAP_MAGIC))
+        if size == 0:
+            return f"{f.name} is empty"
+        if head != MCAP_MAGIC:
+            return f"{f.name} is not an MCAP file (no MCAP magic at its start)"
+        if tail != MCAP_MAGIC:
+            return (f"{f.name} is truncated (no MCAP footer: cut while it was written, "
+                    f"{size} bytes)")
+    return ""
+
+
+def _bag_error(path: Path, exc: BaseException) -> BagError:
+    why = diagnose(path)
+    return BagError(f"{path}: cannot read: {why + ' (' if why else ''}"
+                    f"{' '.join(str(exc).split()) or type(exc).__name__}{')' if why else ''}")
+
+
+class _Reader(AnyReader):
+    """AnyReader whose failures (opening, or a damaged chunk met while reading) are a
+    BagError naming the bag and, where it can tell, the damaged segment file."""
+
+    def __init__(self, path: Path) -> None:
+        super().__init__([path])
+        self._bag = path
+
+    def open(self) -> None:
+        try:
+            super().open()
+        except BagError:
+            raise
+        except Exception as exc:  # rosbags raises several types for a damaged bag
+            raise _bag_error(self._bag, exc) from exc
+
+    def messages(self, *args: Any, **kwargs: Any) -> Iterator[tuple[Connection, int, bytes]]:
+        try:
+            yield from super().messages(*args, **kwargs)
+        except BagError:
+            raise
+        except Exception as exc:
+            raise _bag_error(self._bag, exc) from exc
+
+
 def reader(path: Path | str) -> AnyReader:
-    """An (unopened) AnyReader of a bag directory or bare .mcap file, with a clear error."""
+    """An (unopened) AnyReader of a bag directory or bare .mcap file; any failure to open or
+    read it is a BagError naming the bag (and the damaged segment, if one is)."""
     path = Path(path)
     _check(path)
-    return AnyReader([path])
+    return _Reader(path)
 
 
 def summarize(path: Path | str) -> BagSummary:
@@ -124,7 +197,7 @@ def summarize(path: Path | str) -> BagSummary:
     path = Path(path)
     _check(path)
     try:
-        with AnyReader([path]) as bag:
+        with _Reader(path) as bag:
             first: dict[str, int] = {}
             last: dict[str, int] = {}
             for conn, stamp, _ in bag.messages():
@@ -143,7 +216,7 @@ def summarize(path: Path | str) -> BagSummary:
     except BagError:
         raise
     except Exception as exc:  # rosbags raises several types for a damaged file
-        raise BagError(f"{path}: cannot read: {exc}") from exc
+        raise _bag_error(path, exc) from exc
     size = sum(f.stat().st_size for f in files)
     return BagSummary(path, files, size, start, end, topics, cut_segments(path))
 

@@ -108,6 +108,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     rclpy.init(args=argv)
     node = PlayNode(topics, clock=args.clock > 0)
     player = None
+    rc = 0
     try:
         time.sleep(max(0.0, args.delay))
         if args.wait_subscribers > 0 and not node.wait_for_subscribers(args.wait_subscribers):
@@ -119,12 +120,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         time.sleep(0.2)  # let the last messages leave before the publishers go
     except KeyboardInterrupt:
         pass
+    except BagError as exc:  # a segment damaged past the part read before playing
+        print(f"bag_play: error: {exc}", file=sys.stderr)
+        rc = 2
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
     published = player.published if player else 0
     print(f"bag_play: published {published} messages from {args.bag}", flush=True)
-    return 0
+    return rc
 
 
 if __name__ == "__main__":

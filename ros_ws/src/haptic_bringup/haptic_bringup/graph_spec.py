@@ -33,6 +33,9 @@ from pathlib import Path
 import yaml
 
 ON_EXIT = ("fail", "shutdown", "done")
+GRAPH_KEYS = ("description", "params", "nodes")
+NODE_KEYS = ("name", "package", "executable", "cmd", "args", "params", "parameters",
+             "remappings", "env", "on_exit", "role")
 DRIVERS = ("graph", "sim", "mock", "external")
 CONTRACT_TOPICS = ("joint_states", "ft_sensor/wrench", "tactile/image")
 
@@ -112,6 +115,13 @@ def _strings(value: object, what: str) -> list[str]:
     return value
 
 
+def _known_keys(raw: dict, known: tuple[str, ...], where: str) -> None:
+    """A typo (`paramters:`) would silently drop what it holds: an unknown key is an error."""
+    unknown = sorted(str(k) for k in raw if k not in known)
+    if unknown:
+        raise GraphError(f"{where}: unknown key(s) {unknown}; known: {list(known)}")
+
+
 def load_graph(name_or_path: str) -> GraphSpec:
     """Load and validate a graph file; every error names the file and the node."""
     path = find_graph(name_or_path)
@@ -121,6 +131,9 @@ def load_graph(name_or_path: str) -> GraphSpec:
         raise GraphError(f"{path}: not valid YAML: {exc}") from exc
     if not isinstance(data, dict) or not isinstance(data.get("nodes"), list) or not data["nodes"]:
         raise GraphError(f"{path}: needs a non-empty 'nodes' list")
+    _known_keys(data, GRAPH_KEYS, f"{path}")
+    if not isinstance(data.get("description", ""), str):
+        raise GraphError(f"{path}: 'description' must be a string")
     base = path.parent
     common = [resolve_path(p, base) for p in _strings(data.get("params"), f"{path}: params")]
     nodes: list[NodeSpec] = []
@@ -129,6 +142,10 @@ def load_graph(name_or_path: str) -> GraphSpec:
         if not isinstance(raw, dict) or not isinstance(raw.get("name"), str):
             raise GraphError(f"{where}: each node needs a 'name'")
         where = f"{path}: node '{raw['name']}'"
+        _known_keys(raw, NODE_KEYS, where)
+        for key in ("package", "executable", "role"):
+            if not isinstance(raw.get(key, ""), str):
+                raise GraphError(f"{where}: '{key}' must be a string, got {raw[key]!r}")
         has_exe = "package" in raw or "executable" in raw
         if has_exe == ("cmd" in raw):
             raise GraphError(f"{where}: give either package+executable or cmd")

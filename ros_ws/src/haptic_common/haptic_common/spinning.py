@@ -22,6 +22,7 @@ from __future__ import annotations
 import sys
 import threading
 import time
+import traceback
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -89,18 +90,58 @@ def helper_node(node: Node, suffix: str, argv: Sequence[str] | None = None) -> N
                 use_global_arguments=True)
 
 
-def run_node(make_node: Callable[[], Node], name: str, args: list[str] | None = None,
-             errors: tuple[type[BaseException], ...] = (ValueError,)) -> int:
-    """The `main` of a single-threaded node: init, build (a bad parameter: print it, exit 2),
-    spin until Ctrl-C or shutdown, clean up; 0 on a clean stop."""
+def init(name: str, args: list[str] | None = None) -> bool:
+    """`rclpy.init(args)` after checking the params files `args` (default sys.argv) name: a
+    missing or malformed one prints `<name>: error: ...` naming it and returns False."""
+    from rclpy._rclpy_pybind11 import RCLError
+
+    from .parameters import ParameterFileError, check_files
+
+    try:
+        check_files(args)
+        rclpy.init(args=args)
+    except (ParameterFileError, RCLError) as exc:
+        print(f"{name}: error: {exc}", file=sys.stderr)
+        return False
+    return True
+
+
+def build(make_node: Callable[[], Node], name: str, args: list[str] | None = None,
+          errors: tuple[type[BaseException], ...] = (ValueError,)) -> Node | None:
+    """The node `make_node()` builds, its params files checked against what it declares; None
+    (`<name>: error: ...` printed, rclpy shut down) for a bad parameter: a value of the wrong
+    type, one `make_node` refuses (`errors`), or an unknown key in a params file."""
     from rclpy.exceptions import ParameterException
 
-    rclpy.init(args=args)
+    from .parameters import ParameterFileError, check_declared, describe
+
+    node = None
     try:
         node = make_node()
-    except (*errors, ParameterException) as exc:
-        print(f"{name}: error: {exc}", file=sys.stderr)
-        rclpy.try_shutdown()
+        check_declared(node, args)
+        return node
+    except ParameterFileError as exc:
+        msg = str(exc)
+    except ParameterException as exc:
+        msg = describe(exc, args)
+    except errors as exc:
+        msg = str(exc)
+    print(f"{name}: error: {msg}", file=sys.stderr)
+    if node is not None:
+        node.destroy_node()
+    rclpy.try_shutdown()
+    return None
+
+
+def run_node(make_node: Callable[[], Node], name: str, args: list[str] | None = None,
+             errors: tuple[type[BaseException], ...] = (ValueError,)) -> int:
+    """The `main` of a single-threaded node: init, build (a bad params file or parameter:
+    print it, exit 2; see `init` and `build`), spin until Ctrl-C or shutdown, clean up; 0 on
+    a clean stop."""
+    if not init(name, args):
+        return 2
+    node = build(make_node, name, args, errors)
+    if node is None:
         return 2
     executor = events_executor(node)
     try:
@@ -144,10 +185,35 @@ def spin(executor) -> None:
 def spin_with_helper(node: Node, helper: Node, helper_name: str = "helper",
                      threads: int = 3) -> None:
     """Spin `node` on a small multi-threaded executor and `helper` on its own thread until
-    shutdown, then shut everything down and destroy both nodes."""
+    shutdown, then shut everything down and destroy both nodes. A params file that sets a
+    parameter `node` does not declare ends the process first (exit 2, the file named). A
+    callback of `helper` that raises takes the whole process down (exit 1, its traceback
+    printed), never half of it: a node whose helper thread died kept serving its action,
+    answering every request "no data" while it looked alive."""
+    from .parameters import ParameterFileError, check_declared
+
+    try:
+        check_declared(node)
+    except ParameterFileError as exc:
+        print(f"{node.get_name()}: error: {exc}", file=sys.stderr)
+        helper.destroy_node()
+        node.destroy_node()
+        rclpy.try_shutdown()
+        raise SystemExit(2) from None
     io_executor = events_executor(helper)
-    io_thread = threading.Thread(target=spin, args=(io_executor,), name=helper_name,
-                                 daemon=True)
+    failed: list[BaseException] = []
+
+    def run_io() -> None:
+        try:
+            spin(io_executor)
+        except Exception as exc:
+            failed.append(exc)
+            print(f"{helper.get_name()}: error: a callback raised; shutting the node down",
+                  file=sys.stderr)
+            traceback.print_exc()
+            rclpy.try_shutdown()
+
+    io_thread = threading.Thread(target=run_io, name=helper_name, daemon=True)
     io_thread.start()
     executor = MultiThreadedExecutor(num_threads=threads)
     executor.add_node(node)
@@ -160,6 +226,8 @@ def spin_with_helper(node: Node, helper: Node, helper_name: str = "helper",
         executor.shutdown()
         helper.destroy_node()
         node.destroy_node()
+    if failed:
+        raise SystemExit(1)
 
 
 def call(node: Node, client, request, timeout: float):

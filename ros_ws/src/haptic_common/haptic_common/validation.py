@@ -15,3 +15,17 @@ def finite_vector(name: str, value: Sequence[float] | np.ndarray, n: int) -> np.
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be finite, got {arr.tolist()}")
     return arr
+
+
+STAMP_TOLERANCE = 1e-6  # s: a command's stamp against the newest state's (both rounded to ns)
+
+
+def check_command_stamp(stamp: float, newest: float) -> None:
+    """A lockstep driver's check of a command's stamp (s; docs/driver_contract.md, C4: a command
+    carries the stamp of the state it answers, or none): ValueError for a stamp later than the
+    newest published state (`newest`, s). Such a command answers no state; taken as answering
+    one, it would mark every state up to its stamp answered, and the lockstep driver would
+    never step again (one bad command froze the graph)."""
+    if stamp > newest + STAMP_TOLERANCE:
+        raise ValueError(f"stamp {stamp:.6f} s is later than the newest state ({newest:.6f} s): "
+                         "a command answers a published state, or is unstamped")

@@ -59,12 +59,18 @@ class ZoneConfig:
     def load(cls, path: str | Path | None = None) -> ZoneConfig:
         """Read and check a zones file (default: haptic_common's config/zones.yaml)."""
         path = Path(path) if path else config_path("zones.yaml")
-        with open(path, encoding="utf-8") as f:
-            raw = yaml.safe_load(f)
+        try:
+            with open(path, encoding="utf-8") as f:
+                raw = yaml.safe_load(f)
+        except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+            raise ValueError(f"{path}: bad zones file: {' '.join(str(exc).split())}") from exc
         return cls.from_dict(raw, path)
 
     @classmethod
     def from_dict(cls, raw: Mapping[str, Any], path: Path = Path("<dict>")) -> ZoneConfig:
+        if not isinstance(raw, Mapping):
+            raise ValueError(f"{path}: bad zones file: expected a mapping with "
+                             f"'table_top_height' and 'zones', got {type(raw).__name__}")
         try:
             top = float(raw["table_top_height"])
             zones = {}

@@ -19,8 +19,9 @@ import time
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from ham_agent.dataset import DatasetError, load_dataset
 from ham_agent.paths import default_dataset_path
-from haptic_common.messages import image_to_msg, pose_to_msg, stamp
+from haptic_common.messages import image_to_msg, pose_to_msg, stamp, to_seconds
 from haptic_common.spinning import run_node
+from haptic_common.validation import STAMP_TOLERANCE, check_command_stamp
 from haptic_common.zones import ZoneConfig
 from haptic_description.command_guard import CommandGuard
 from haptic_description.kinematics import Kinematics
@@ -92,7 +93,10 @@ class MockDriverNode(Node):
 
     # ------------------------------------------------------------------ commands and time
     def _on_command(self, msg: JointImpedanceCommand) -> None:
+        st = to_seconds(msg.header.stamp)
         try:
+            if self.lockstep:
+                check_command_stamp(st, self.robot.time)
             ok = self.guard.check(msg.name, msg.position, msg.stiffness, msg.damping, msg.torque,
                                   measured=self.robot.q, now=time.monotonic())
         except ValueError as exc:
@@ -103,8 +107,9 @@ class MockDriverNode(Node):
         if ok is not None:
             self.robot.set_command(ok.q)
         if self.lockstep:  # a refused command answers its state too: hold, and time goes on
-            st = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-            if st:  # a stamped command answers the state of its stamp, once
+            # a stamped command answers the state of its stamp, once (a later stamp answers
+            # none: refused above, never recorded)
+            if st and st <= self.robot.time + STAMP_TOLERANCE:
                 if st <= self._stepped_stamp + 1e-9:
                     return
                 self._stepped_stamp = st

@@ -37,8 +37,9 @@ from typing import Any
 
 import rclpy
 from geometry_msgs.msg import PoseStamped, TransformStamped, WrenchStamped
-from haptic_common.messages import image_to_msg, pose_to_msg, stamp
-from haptic_common.spinning import events_executor, spin_events
+from haptic_common.messages import image_to_msg, pose_to_msg, stamp, to_seconds
+from haptic_common.spinning import build, events_executor, init, spin_events
+from haptic_common.validation import STAMP_TOLERANCE, check_command_stamp
 from haptic_description.command_guard import CommandGuard
 from haptic_description.kinematics import Kinematics
 from haptic_msgs.msg import JointImpedanceCommand
@@ -210,6 +211,8 @@ class SimNode(Node):
         """Apply a command in the physics thread; a bad one is refused (CommandGuard: never
         clamped) and the last one held."""
         try:
+            if self.lockstep:
+                check_command_stamp(to_seconds(msg.header.stamp), self.sim.time)
             ok = self.guard.check(msg.name, msg.position, msg.stiffness, msg.damping, msg.torque,
                                   measured=self.sim.joint_state()[0], now=time.monotonic())
         except ValueError as exc:
@@ -294,7 +297,9 @@ class SimNode(Node):
             return False
         # A refused command still answers its state: the driver holds the last good command
         # and time goes on (a frozen clock would stall the whole graph on one bad command).
-        if stamp:  # a stamped command answers the state of its stamp
+        # a stamped command answers the state of its stamp (a later stamp answers none:
+        # refused in _apply_command, never recorded)
+        if stamp and stamp <= self.sim.time + STAMP_TOLERANCE:
             if stamp <= self._stepped_stamp + 1e-9:
                 return False
             self._stepped_stamp = stamp
@@ -335,12 +340,10 @@ def _ratio(a: float, b: float, what: str) -> int:
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    try:
-        node = SimNode()
-    except ValueError as exc:
-        print(f"sim_node: error: {exc}", file=sys.stderr)
-        rclpy.try_shutdown()
+    if not init("sim_node", args):  # a missing or malformed params file
+        return 2
+    node = build(SimNode, "sim_node", args)  # a bad parameter, or an unknown one in a file
+    if node is None:
         return 2
     executor = events_executor(node)
     spinner = threading.Thread(target=_spin, args=(executor,), name="ros-executor")

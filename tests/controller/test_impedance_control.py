@@ -274,6 +274,9 @@ def test_command_guard_refuses_and_times_out() -> None:
     for bad in ([0.0, 0.2], [0.0, math.nan], [0.0, 1.5], [0.0]):  # jump, NaN, range, size
         with pytest.raises(ValueError):
             g.check([], bad, now=0.1)
+    for torque in ([0.0], [0.0, 1.0], [0.0, math.inf]):  # wrong size, feed-forward, inf
+        with pytest.raises(ValueError, match="torque"):
+            g.check([], [0.0, 0.05], torque=torque, now=0.1)
     assert g.last.tolist() == [0.0, 0.05]  # unchanged by the refusals
     assert not g.stale(0.4) and g.stale(0.6) and not g.stale(0.7)  # once, then forgotten
     assert g.last is None

@@ -121,7 +121,8 @@ class CommandGuard:
                               ("damping", d, self.max_damping)):
             if v is not None and ((v < 0).any() or (v > vmax).any()):
                 raise ValueError(f"{what} must be in [0, {vmax.tolist()}], got {v.tolist()}")
-        if len(torque) and np.any(np.asarray(torque, dtype=float) != 0.0):
+        tau = field(torque, "torque")  # wrong length or non-finite: refused like any field
+        if tau is not None and np.any(tau != 0.0):
             raise ValueError("feed-forward torque is not supported")
         self.last = q.copy()
         self._accepted_at = now

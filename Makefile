@@ -12,7 +12,7 @@ WS_STAMP := ros_ws/install/.build.stamp
 WS_INPUTS := $(shell find ros_ws/src -type f ! -path '*/__pycache__/*' \
 	\( ! -name '*.py' -o -name setup.py -o -path '*/launch/*' \))
 
-.PHONY: demo test build venv lint render dataset models plots clean
+.PHONY: demo test build venv lint render dataset models plots reliability clean
 
 demo: build
 	$(RUN) haptic_launch demo --record out/bags
@@ -49,6 +49,14 @@ models: build
 plots: build
 	$(RUN) dataset_atlas --out docs/dataset_atlas.png
 	$(RUN) ham_plot --out docs
+
+# The full reliability run (docs/reliability.md): faults injected into every node, every
+# interface fuzzed, the adversarial glance set; figures in out/reliability/. `make test` runs a
+# bounded, seeded version of the same tests.
+reliability: build
+	mkdir -p out/reliability && set -o pipefail && HAPTIC_FULL_RELIABILITY=1 HAPTIC_RELIABILITY_OUT=out/reliability \
+		$(RUN) $(VENV)/bin/python -m pytest -s -p no:cacheprovider tests/reliability \
+		2>&1 | tee out/reliability.log
 
 lint: venv
 	$(VENV)/bin/ruff check .

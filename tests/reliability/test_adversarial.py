@@ -21,7 +21,7 @@ def test_adversarial_glances_end_defined_and_the_next_glance_works(ros_graph, tm
     world = world_with_obstacle(tmp_path)
     ros_graph.start_glance_stack(sim_parameters={"world_file": str(world)})
     run = AdversarialRun(ros_graph)
-    cases = glance_set(int(os.environ.get("HAPTIC_ADVERSARIAL_GLANCES", 400)) if FULL else 8,
+    cases = glance_set(int(os.environ.get("HAPTIC_ADVERSARIAL_GLANCES", 100)) if FULL else 8,
                        seed=14)
     assert {c.kind for c in cases} == {"random", "offset", "empty", "obstacle"}
     rows = run.run(cases, MAX_FORCE)

@@ -324,3 +324,43 @@ def test_controller_never_sends_a_command_its_drivers_would_refuse(
     assert "lwr_joint_1" in ctrl.message and ctrl.refused_commands == 1
     assert all(g.lower[0] <= c.q[0] <= g.upper[0] for c in sent)  # none outside was sent
     assert all(c is None for c in cycle(sim, ctrl, 5))  # ERROR: silent, the driver holds
+
+
+def _swivelled(kin: Kinematics, q: np.ndarray, amount: float) -> np.ndarray:
+    """q moved `amount` rad along the task's null space (the elbow swivel): same tool pose."""
+    for _ in range(50):
+        jac = kin.jacobian(q)
+        null = np.eye(len(q)) - np.linalg.pinv(jac) @ jac
+        v = null[:, 0] / np.linalg.norm(null[:, 0])
+        q = q + (amount / 50) * v * np.sign(v[0])
+    return q
+
+
+@pytest.mark.parametrize("gain", [0.0, 1.0])
+def test_posture_gain_pulls_a_drifted_elbow_back_without_moving_the_tool(
+        config: WorldConfig, kin: Kinematics, gain: float) -> None:
+    """The 7th degree of freedom: a collision leaves the elbow swivelled, and every motion
+    starts from the measured joints; with posture_gain the swivel returns to the home
+    posture's during motions while the tool follows its path (gain 0: it stays drifted)."""
+    from haptic_description.robot import default_robot
+
+    home = np.asarray(default_robot().home, dtype=float)
+    sim = HapticSimulator(config)
+    q_drift = _swivelled(kin, home.copy(), 0.6)
+    pos0, quat0 = kin.fk(home)
+    np.testing.assert_allclose(kin.fk(q_drift)[0], pos0, atol=2e-3)  # same tool position
+    sim.data.qpos[sim._q_sl] = q_drift
+    sim.set_command(q_drift)
+    ctrl = CartesianImpedanceController(kin, {**DEFAULTS, "posture_gain": gain})
+    cycle(sim, ctrl, 2)
+    for dz in (0.03, 0.0, 0.03, 0.0):  # up and down 3 cm, twice (~2 s of motion)
+        ctrl.set_target(pos0 + np.array([0.0, 0.0, dz]), quat0, now=sim.time)
+        run_until(sim, ctrl, {State.REACHED}, 3.0)
+        assert ctrl.state == State.REACHED  # the tool got there in either case
+    q = sim.joint_state()[0]
+    drift_before, drift_after = np.abs(q_drift - home).max(), np.abs(q - home).max()
+    np.testing.assert_allclose(kin.fk(q)[0], pos0, atol=2e-3)
+    if gain > 0:
+        assert drift_after < 0.25 * drift_before, (drift_before, drift_after)
+    else:
+        assert drift_after > 0.8 * drift_before, (drift_before, drift_after)

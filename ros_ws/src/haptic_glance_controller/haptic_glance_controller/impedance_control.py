@@ -92,6 +92,11 @@ DEFAULTS: dict[str, Any] = {
     # send q_des + (D/K) qdot_des: cancels the lag D qdot / K of a moving joint-impedance
     # spring (~17 mm at 0.25 m/s without it); deviation is still measured against q_des
     "velocity_feedforward": True,
+    # 1/s: pull of the redundant (7th) degree of freedom, the elbow swivel, towards the
+    # robot's home posture, inside the task's null space (the tool does not move). Without it
+    # every motion starts from the measured joints and the swivel drifts with each collision:
+    # the first 41x41x4 re-record ran joint 2 into its limit after ~400 glances
+    "posture_gain": 1.0,
     # IK: damped least squares (lambda), iterations per cycle, tolerances (m, rad)
     "ik_damping": 0.05,
     "ik_max_iter": 50,
@@ -136,6 +141,7 @@ class ControllerParams:
     restart_orientation_tolerance: float = DEFAULTS["restart_orientation_tolerance"]
     state_timeout: float = DEFAULTS["state_timeout"]
     velocity_feedforward: bool = DEFAULTS["velocity_feedforward"]
+    posture_gain: float = DEFAULTS["posture_gain"]
     ik_damping: float = DEFAULTS["ik_damping"]
     ik_max_iter: int = DEFAULTS["ik_max_iter"]
     ik_tol_pos: float = DEFAULTS["ik_tol_pos"]
@@ -161,6 +167,8 @@ class ControllerParams:
                            _positive("joint_deviation_threshold", self.joint_deviation_threshold,
                                      allow_zero=True))
         object.__setattr__(self, "velocity_feedforward", bool(self.velocity_feedforward))
+        object.__setattr__(self, "posture_gain",
+                           _positive("posture_gain", self.posture_gain, allow_zero=True))
         if int(self.ik_max_iter) < 1:
             raise ValueError(f"ik_max_iter must be >= 1, got {self.ik_max_iter}")
         object.__setattr__(self, "ik_max_iter", int(self.ik_max_iter))
@@ -252,6 +260,7 @@ class CartesianImpedanceController:
         self.command_guard = CommandGuard(drv.joints, drv.lower, drv.upper, p.max_stiffness,
                                           p.max_damping, drv.max_step)
         self.refused_commands = 0  # own commands that failed command_guard (never sent)
+        self.rest_posture = np.asarray(default_robot().home, dtype=float)  # posture_gain's aim
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -436,7 +445,10 @@ class CartesianImpedanceController:
         assert traj is not None and self._q_ik is not None and self._actual is not None
         t = now - self._t0
         pos, quat = traj.sample(t)
-        q_new, ok = self.kin.ik(pos, quat, self._q_ik, max_iter=p.ik_max_iter,
+        q0 = self._q_ik
+        if p.posture_gain > 0.0 and now > self._t_ik:
+            q0 = q0 + self._null_space_step(q0, p.posture_gain * min(now - self._t_ik, 0.1))
+        q_new, ok = self.kin.ik(pos, quat, q0, max_iter=p.ik_max_iter,
                                 tol_pos=p.ik_tol_pos, tol_rot=p.ik_tol_rot)
         if not ok:
             self._error(f"IK failed at {pos.round(4).tolist()} (t = {t:.3f} s)")
@@ -457,6 +469,13 @@ class CartesianImpedanceController:
         return self._command()
 
     # ------------------------------------------------------------------ helpers
+    def _null_space_step(self, q: np.ndarray, fraction: float) -> np.ndarray:
+        """``fraction`` of the way from q towards the rest posture, projected into the
+        null space of the tool's 6-D task (I - J+ J): only the elbow swivel moves."""
+        jac = self.kin.jacobian(q)
+        pinv = np.linalg.pinv(jac, rcond=1e-3)
+        return (np.eye(len(q)) - pinv @ jac) @ (fraction * (self.rest_posture - q))
+
     def _set_cmd(self, q: np.ndarray, lead: np.ndarray | None = None) -> None:
         self._q_cmd = q.copy()
         self._q_send = q.copy() if lead is None else q + lead

@@ -11,6 +11,16 @@ answers with the most probable object. A cancel stops after the current glance.
 Threads: the execute_glance action client lives on a helper node (with the process's remaps)
 spun by its own executor, so the action's execute callback can wait for glances without
 starving anything (see haptic_common.spinning).
+
+A lost glance controller: the glance server sends feedback at 10 Hz wall while a goal runs
+(also while it waits for its inputs), so a running glance without feedback for
+FEEDBACK_TIMEOUT (FIRST_FEEDBACK_TIMEOUT before its first) means the server is gone or stopped:
+the identification ends at once, aborted, naming it (the goal is cancelled, in case the server
+comes back). If this process itself stalled (stopped, starved: its wait loop ran late by more
+than FEEDBACK_TIMEOUT), it is not the server's silence: for STALL_GRACE_S it waits that long
+(DDS re-sends what a stopped reader missed only at its next heartbeat, seconds later). Every
+wait is bounded: the acceptance (ACCEPT_TIMEOUT_S, asked ACCEPT_TRIES times), the feedback,
+`glance_timeout`.
 """
 
 from __future__ import annotations
@@ -25,12 +35,11 @@ import numpy as np
 import torch
 from haptic_common.messages import msg_to_image
 from haptic_common.spinning import (
-    ActionRejected,
+    ACCEPT_TIMEOUT_S,
     SafeActionClient,
     build,
     helper_node,
     init,
-    run_action,
     spin_with_helper,
 )
 from haptic_common.zones import PHI_LIMIT
@@ -47,6 +56,15 @@ from .paths import default_models_dir
 from .train import model_name
 
 R = ExecuteGlance.Result
+FEEDBACK_TIMEOUT = 1.0  # s wall without execute_glance feedback during a goal: server lost
+# s wall to the first feedback of a goal: a just (re)started server's feedback publisher may
+# still be in discovery with this client (seen: > 1 s on a loaded machine)
+FIRST_FEEDBACK_TIMEOUT = ACCEPT_TIMEOUT_S
+# s wall: after this process stalled, the feedback limit (a result or feedback that arrived
+# meanwhile came a few s late in the fault tests: DDS repairs lost samples at a heartbeat)
+STALL_GRACE_S = 10.0
+ACCEPT_TRIES = 2  # a lost acceptance (DDS discovery) is asked for again once
+POLL_S = 0.05  # s: how often a waiting glance looks at its result, feedback and deadline
 
 
 class GlanceFailed(RuntimeError):
@@ -67,6 +85,7 @@ class AgentNode(Node):
         self.gen = torch.Generator().manual_seed(seed)
         self._models: dict[int, tuple[HAM, dict]] = {}
         self._lock = threading.Lock()  # one identification at a time
+        self._stalled_at = -float("inf")  # monotonic time this process last found it stalled
         self.pub = self.create_publisher(ObjectBelief, "ham/belief", 10)
         self.io = helper_node(self, "io")
         self.glance = SafeActionClient(self.io, ExecuteGlance, "execute_glance")  # io thread
@@ -98,17 +117,57 @@ class AgentNode(Node):
                                "controller up?")
         deadline = time.monotonic() + self.glance_timeout
         while True:
-            try:
-                res, _ = run_action(self.glance, ExecuteGlance.Goal(zone=zone, x=x, phi=phi),
-                                    max(1.0, deadline - time.monotonic()))
-            except (TimeoutError, ActionRejected) as exc:
-                raise GlanceFailed(str(exc)) from exc
+            res = self._glance_goal(ExecuteGlance.Goal(zone=zone, x=x, phi=phi), deadline)
             if res.outcome != R.BUSY or time.monotonic() > deadline:
                 break
             time.sleep(0.5)  # another client's glance (or one whose answer was lost) runs
         if res.outcome in (R.INVALID, R.BUSY, R.ERROR, R.CANCELED):
             raise GlanceFailed(f"glance x={x:+.2f} phi={phi:+.3f} failed: {res.message}")
         return res
+
+    def _glance_goal(self, goal, deadline: float) -> ExecuteGlance.Result:
+        """One execute_glance goal (the io thread spins the client): its result, or GlanceFailed
+        when it is not accepted, its feedback stops for FEEDBACK_TIMEOUT (the glance controller
+        died or stopped) or `deadline` (monotonic) passes; a running goal is then cancelled."""
+        name = self.glance._action_name
+        last = {"feedback": time.monotonic(), "limit": FIRST_FEEDBACK_TIMEOUT}
+
+        def on_feedback(_msg) -> None:
+            last["feedback"], last["limit"] = time.monotonic(), FEEDBACK_TIMEOUT
+
+        handle = None
+        for _ in range(ACCEPT_TRIES):
+            sent = self.glance.send_goal_async(goal, feedback_callback=on_feedback)
+            if _wait(sent, min(ACCEPT_TIMEOUT_S, max(0.0, deadline - time.monotonic()))):
+                handle = sent.result()
+                break
+        if handle is None:
+            raise GlanceFailed(f"'{name}' did not accept the glance in "
+                               f"{ACCEPT_TRIES} x {ACCEPT_TIMEOUT_S:g} s: is the glance "
+                               "controller running?")
+        if not handle.accepted:
+            raise GlanceFailed(f"'{name}' rejected the glance")
+        result = handle.get_result_async()
+        done = threading.Event()
+        result.add_done_callback(lambda _f: done.set())
+        last["feedback"] = tick = time.monotonic()
+        while not done.wait(POLL_S):
+            now = time.monotonic()
+            if now - tick > FEEDBACK_TIMEOUT:  # this process stalled, not the server
+                last["feedback"], self._stalled_at = now, now
+            tick = now
+            limit = STALL_GRACE_S if now - self._stalled_at < STALL_GRACE_S else last["limit"]
+            why = None
+            if now - last["feedback"] > limit:
+                why = (f"lost the glance controller: no feedback from '{name}' for "
+                       f"{now - last['feedback']:.1f} s during a glance (is glance_controller "
+                       "running?)")
+            elif now > deadline:
+                why = f"no result from '{name}' in {self.glance_timeout:g} s"
+            if why is not None:
+                handle.cancel_goal_async()
+                raise GlanceFailed(why)
+        return result.result().result
 
     @torch.inference_mode()
     def _on_identify(self, goal_handle) -> IdentifyObject.Result:
@@ -182,6 +241,13 @@ class AgentNode(Node):
         goal_handle.publish_feedback(IdentifyObject.Feedback(
             glances_done=done, glances_planned=planned, x=x, phi=phi, outcome=outcome,
             class_names=names, probabilities=probs.tolist()))
+
+
+def _wait(future, timeout: float) -> bool:
+    """Block until `future` (completed by the io thread) is done; False after `timeout` s."""
+    done = threading.Event()
+    future.add_done_callback(lambda _f: done.set())
+    return done.wait(timeout)
 
 
 def main(args: list[str] | None = None) -> int:

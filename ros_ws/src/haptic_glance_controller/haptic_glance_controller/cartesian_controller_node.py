@@ -7,7 +7,17 @@ received joint state, so the driver's rate (the FRI cycle) paces the loop, and t
 runs on the driver's stamps (sim time in simulation). The force stop of probing motions runs in
 the core too (at the control rate). A wall-clock timer asks the core whether the last joint
 state is older than ``state_timeout`` (its stamp + the wall time since it arrived): a silent
-driver also freezes sim time, which would hide its own staleness.
+driver also freezes sim time, which would hide its own staleness. The same check runs on each
+joint state before its cycle (against the driver and the wall time since the last one handled),
+so a gap the timer could not see (this process stopped or starved past ``state_timeout``) never
+resumes a motion: ERROR, nothing sent until a new target.
+
+A target that arrives while the last joint state is older than ``state_timeout`` (wall: a driver
+that just resumed, whose first state is still on its way) waits for the next joint state and
+starts from it, if one comes within ``state_timeout`` (else it is rejected): started on the old
+state, the stale-state check would stop it at once. A driver restart (joint-state stamps go
+back) resets the controller (IDLE, nothing sent); a stop request in ERROR leaves it in ERROR (a
+hold of the last, stale, measured position could jump).
 """
 
 from __future__ import annotations
@@ -29,7 +39,8 @@ from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from .impedance_control import DEFAULTS, CartesianImpedanceController, ControllerParams
+from .glance_machine import STOP_REQUESTED
+from .impedance_control import DEFAULTS, CartesianImpedanceController, ControllerParams, State
 
 
 class CartesianControllerNode(Node):
@@ -49,6 +60,7 @@ class CartesianControllerNode(Node):
         self._stamp = None
         self._q: np.ndarray | None = None
         self._last_state = -1
+        self._pending: tuple[CartesianTarget, float] | None = None  # target, wall time
 
         self.pub_cmd = self.create_publisher(JointImpedanceCommand, "joint_impedance_command", 10)
         self.pub_state = self.create_publisher(ControllerState, "controller/state", 10)
@@ -90,12 +102,27 @@ class CartesianControllerNode(Node):
             self.get_logger().error(f"joint_states lacks joints {self.joint_names}",
                                     throttle_duration_sec=2.0)
             return
-        if self._stamp is not None and to_seconds(msg.header.stamp) < to_seconds(self._stamp):
+        rx, t = time.monotonic(), to_seconds(msg.header.stamp)
+        if self._stamp is not None and t < to_seconds(self._stamp):
             # Driver restarted (its clock went back): nothing from before is valid any more.
             self.get_logger().warning("joint_states time went backwards: driver restarted, "
                                       "controller reset")
             self.ctrl.reset()
-        self._rx_wall, self._stamp, self._q = time.monotonic(), msg.header.stamp, q
+        elif self._stamp is not None and max(t - to_seconds(self._stamp), rx - self._rx_wall) \
+                > self.ctrl.params.state_timeout:
+            # No joint state handled here for longer than state_timeout, in driver time (a
+            # free-running driver held the old command meanwhile) or wall time (a lockstep
+            # driver waited; this process was stopped or starved, or the driver was silent):
+            # the motion is stale, as the timer finds when it gets to run first; never resume
+            # it on the first state after the gap.
+            gap = max(t - to_seconds(self._stamp), rx - self._rx_wall)
+            self._check_age(to_seconds(self._stamp) + gap)
+        self._rx_wall, self._stamp, self._q = rx, msg.header.stamp, q
+        if self._pending is not None:  # a target that waited for this fresh state
+            target, _ = self._pending
+            self._pending = None
+            self._apply_target(target)  # its own cycle and state
+            return
         self._cycle()
 
     def _cycle(self) -> None:
@@ -128,6 +155,14 @@ class CartesianControllerNode(Node):
         self.ctrl.observe_force((f.x, f.y, f.z))
 
     def _on_target(self, msg: CartesianTarget) -> None:
+        if self._rx_wall is not None \
+                and time.monotonic() - self._rx_wall > self.ctrl.params.state_timeout:
+            self._pending = (msg, time.monotonic())  # see the module docstring
+            return
+        self._pending = None
+        self._apply_target(msg)
+
+    def _apply_target(self, msg: CartesianTarget) -> None:
         try:
             pos, quat = self._to_world(msg.pose)
             limits = self.ctrl.params.limits.with_defaults(
@@ -149,17 +184,35 @@ class CartesianControllerNode(Node):
         self._publish_state()
 
     def _on_stop(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
-        self.ctrl.stop("stop requested")
+        if self.ctrl.state == State.ERROR:
+            # Sending nothing already: the driver holds. A hold of the last measured position
+            # would be stale (a lost or restarted driver), so stay in ERROR.
+            res.success = True
+            res.message = f"in ERROR ({self.ctrl.message}): sending nothing, the driver holds"
+            self._pending = None
+            self._publish_state()
+            return res
+        self._pending = None
+        self.ctrl.stop(STOP_REQUESTED)
         self._publish_state()
         res.success, res.message = True, "holding the current pose"
         return res
 
+    def _check_age(self, now: float) -> None:
+        before = self.ctrl.state
+        if not self.ctrl.check_state_age(now) and before != self.ctrl.state:
+            self.get_logger().error(self.ctrl.message)
+
     def _on_timer(self) -> None:
+        if self._pending is not None \
+                and time.monotonic() - self._pending[1] > self.ctrl.params.state_timeout:
+            self._pending = None
+            why = (f"target rejected: no joint state within {self.ctrl.params.state_timeout:g} s "
+                   "of it (driver lost?)")
+            self.get_logger().error(why)
+            self.ctrl.message = why
         if self._rx_wall is not None:
-            now = to_seconds(self._stamp) + (time.monotonic() - self._rx_wall)
-            before = self.ctrl.state
-            if not self.ctrl.check_state_age(now) and before != self.ctrl.state:
-                self.get_logger().error(self.ctrl.message)
+            self._check_age(to_seconds(self._stamp) + (time.monotonic() - self._rx_wall))
         self._publish_state()
 
     # ------------------------------------------------------------------ outputs

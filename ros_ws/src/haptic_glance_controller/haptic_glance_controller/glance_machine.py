@@ -19,7 +19,9 @@ this tick's sample as the event sample, publish transitions, answer the service)
               go_down_timeout                       -> TIMEOUT
             --> GO_UP   motion: back to the pose above, stiff (starts from the measured pose)
     GO_UP   --REACHED--> DONE
-    any phase: controller ERROR -> FAILED(ERROR); TO_POS/GO_UP timeout or deviation -> FAILED.
+    any phase: controller ERROR -> FAILED(ERROR, with its reason); controller STOPPED by a
+    stop request (someone else's, or a late one) -> FAILED(ERROR); TO_POS/GO_UP timeout or
+    deviation -> FAILED. A driver restart right as a glance began: ``restart`` (the node).
     DONE = the glance ran to the end (outcome SUCCESS/HIGH_FORCE/DEVIATION/NO_CONTACT/TIMEOUT of
     Go Down); FAILED = aborted (the arm is left where the controller holds it).
 
@@ -97,6 +99,10 @@ DEFAULTS: dict[str, Any] = {
     "go_up_timeout": 4.0,          # s: <= 11 cm at 0.1 m/s + settle
     "state_latency_guard": 0.1,    # s: see module docstring
 }
+
+
+# The controller's STOPPED message after a controller/stop request (cartesian_controller_node)
+STOP_REQUESTED = "stop requested"
 
 
 class Outcome(IntEnum):
@@ -332,6 +338,29 @@ class GlanceMachine:
                                         p.move_limits(), p.move_stiffness, p.move_damping,
                                         p.move_deviation_threshold, "to_pos"), now)
 
+    def can_restart(self, now: float, window: float) -> bool:
+        """Whether the running glance is still in To Pos, at most ``window`` s (glance time)
+        after it started: so early that a driver restart seen now may have happened before the
+        glance began (its rewound stamps raced the goal), and the arm has barely moved."""
+        return self.phase == Phase.TO_POS and now - self._t_start <= window
+
+    def restart(self, now: float) -> MotionRequest:
+        """Start the running glance's To Pos again at ``now`` on a new driver clock (the driver
+        restarted before the motion got under way, see ``can_restart``): same glance id, all
+        times from ``now``, the first motion again (the controller starts it from wherever the
+        driver now holds the arm). Raises GlanceRequestError unless in To Pos."""
+        if self.phase != Phase.TO_POS:
+            raise GlanceRequestError(Outcome.ERROR, f"cannot restart in {self.phase.name}")
+        p = self.params
+        self._t_start = float(now)
+        self._t_phase = {Phase.TO_POS: float(now)}
+        self._t_end = {}
+        self._settle_until = None
+        self._tare = []
+        return self._send(MotionRequest(self._above[:3, 3].copy(), self._quat.copy(),
+                                        p.move_limits(), p.move_stiffness, p.move_damping,
+                                        p.move_deviation_threshold, "to_pos"), now)
+
     def cancel(self, now: float) -> Action:
         """The client cancelled: stop the approach or descent and go back up (Go Up); the
         glance then ends DONE with outcome CANCELED (a cancel during Go Up lets it finish)."""
@@ -359,11 +388,13 @@ class GlanceMachine:
     def on_tick(self, now: float, controller_state: int, tactile_max: float = 0.0,
                 force: Sequence[float] | np.ndarray | None = None,
                 deviation_event: Any = None,
-                controller_target: Sequence[float] | None = None) -> Action:
+                controller_target: Sequence[float] | None = None,
+                controller_message: str = "") -> Action:
         """Advance on the latest readings: controller state (ControllerState value), max taxel
         of the latest image, raw F/T force (3,) in N (tared here), the controller's
-        DeviationEvent of this cycle (or None; ``kind`` "high_force" for its force stop) and
-        the target position the controller reports with that state (None: no check)."""
+        DeviationEvent of this cycle (or None; ``kind`` "high_force" for its force stop), the
+        target position the controller reports with that state (None: no check) and its
+        message (the reason of an ERROR, passed on in the result)."""
         action = Action()
         if not self.busy:
             return action
@@ -378,8 +409,17 @@ class GlanceMachine:
         reached = fresh and cs == ControllerState.REACHED
         deviated = fresh and (deviation_event is not None or cs == ControllerState.STOPPED)
         fmag = self._contact_force(force)
+        if deviated and deviation_event is None and controller_message.startswith(STOP_REQUESTED):
+            # Someone else stopped the controller (its controller/stop service; a stop meant for
+            # an earlier, aborted glance that arrived late): not a deviation of this glance
+            self._finish(now, Phase.FAILED, Outcome.ERROR,
+                         f"the Cartesian controller was stopped ({controller_message}) in "
+                         f"{self.phase.name}", action)
+            return action
         if fresh and cs == ControllerState.ERROR:
-            self._finish(now, Phase.FAILED, Outcome.ERROR, "controller error", action)
+            why = f"controller error: {controller_message}" if controller_message \
+                else "controller error"
+            self._finish(now, Phase.FAILED, Outcome.ERROR, why, action)
             return action
         elapsed = now - self._t_phase[self.phase]
 

@@ -526,9 +526,19 @@ class CartesianImpedanceController:
         try:
             self.command_guard.check((), self._q_send, self._k, self._d, measured=self._q_meas)
         except ValueError as exc:
-            self.refused_commands += 1
-            self._error(f"refused to send its own command: {exc}")
-            return None
+            # The velocity lead is the controller's own feed-forward, not the target: a lead
+            # that alone makes the step too big (the first cycles of a motion whose IK step
+            # includes a start-orientation correction) is dropped for this cycle.
+            try:
+                if np.array_equal(self._q_send, self._q_cmd):
+                    raise
+                self.command_guard.check((), self._q_cmd, self._k, self._d,
+                                         measured=self._q_meas)
+                self._q_send = self._q_cmd
+            except ValueError:
+                self.refused_commands += 1
+                self._error(f"refused to send its own command: {exc}")
+                return None
         return Command(self._q_send.copy(), self._k.copy(), self._d.copy(),
                        self._cmd_pose[0].copy(), self._cmd_pose[1].copy(), event)
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -19,3 +20,13 @@ def ros_graph(tmp_path: Path) -> Iterator[RosGraph]:
         yield graph
     finally:
         graph.close()
+
+
+@pytest.fixture(autouse=True)
+def _ieee_subnormals() -> Iterator[None]:
+    """ham_agent's Trainer flushes denormal floats process-wide (fast Adam steps); tests that
+    run after one in the same process (hypothesis' float strategies) need them back."""
+    yield
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        torch.set_flush_denormal(False)

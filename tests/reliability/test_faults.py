@@ -309,7 +309,11 @@ def test_the_glance_deviation_event_carries_the_deviation_in_metres(stack):
     """ContactEvent DEVIATION's value is the tool deviation in m (ContactEvent.msg); the glance
     node used to publish its contact force in N there (and stamp it at the glance's end). Last:
     it leaves the glance node with a tight probe_deviation_threshold."""
-    stack.kill(GLANCE)
+    # a clean stop, not SIGKILL: a killed Fast DDS participant's shared-memory segments can keep
+    # a restarted server unmatched for minutes (eProsima/Fast-DDS#5053; the kill cases above
+    # cover killing, this one the event)
+    stack.g.stop(GLANCE)
+    stack.g.procs.pop(GLANCE).log_file.close()
     stack.start(GLANCE, overrides={"probe_deviation_threshold": PROBE_DEVIATION})
     stack.glance = stack.g.action_client(ExecuteGlance, "execute_glance", 60)
     events = []

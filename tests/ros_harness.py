@@ -149,6 +149,11 @@ class RosGraph:
         """A service client whose server is already available."""
         client = self.node.create_client(srv_type, name)
         self.spin_until(client.service_is_ready, timeout, f"service {name}")
+        # Ready on this side is not matched on the server's: a first response sent before the
+        # server has discovered this client's reply reader is dropped ("failed to send response
+        # (timeout)"), and the call waits out its timeout. Give discovery a moment.
+        deadline = time.monotonic() + 0.3
+        self.spin_until(lambda: time.monotonic() >= deadline, 5, "discovery to settle")
         return client
 
     def call(self, client, request, timeout: float = 20.0):

@@ -24,8 +24,9 @@ MAX_FORCE = 15.0  # glance_controller.yaml max_force
 
 
 class Stack:
-    def __init__(self, g) -> None:
+    def __init__(self, g, sim_parameters: dict | None = None) -> None:
         self.g = g
+        self.sim_parameters = sim_parameters or {}
         self.start_sim()
         g.start("cartesian_impedance_controller", "haptic_glance_controller",
                 "cartesian_controller_node",
@@ -43,7 +44,7 @@ class Stack:
     def start_sim(self) -> None:
         self.g.start("haptic_sim", "haptic_sim", "sim_node",
                      params=[_share("haptic_sim", "config/sim.yaml")],
-                     parameters={"lockstep": True})
+                     parameters={"lockstep": True, **self.sim_parameters})
 
     def place(self, obj: str, zone: str = "zone_1") -> None:
         res = self.g.call(self.place_client, PlaceObject.Request(object=obj, zone=zone))
@@ -180,7 +181,15 @@ def test_a_missing_controller_gets_a_clear_error(ros_graph):
     assert res.outcome == R.ERROR and "no Cartesian controller" in res.message
 
 
-def test_ctrl_c_in_glance_cli_cancels_the_running_glance(stack):
+@pytest.fixture
+def paced_stack(ros_graph) -> Stack:
+    """Lockstep at real time: a glance takes its sim time in wall time, so a signal sent on a
+    phase change lands in that phase (at full speed the glance can end first under load)."""
+    return Stack(ros_graph, {"real_time_factor": 1.0})
+
+
+def test_ctrl_c_in_glance_cli_cancels_the_running_glance(paced_stack):
+    stack = paced_stack
     states: list[GlanceState] = []
     stack.g.node.create_subscription(GlanceState, "glance/state", states.append, 10)
     cli = subprocess.Popen([str(resolve_executable("haptic_glance_controller", "glance_cli")),

@@ -194,7 +194,10 @@ def test_ctrl_c_in_glance_cli_cancels_the_running_glance(paced_stack):
     stack.g.node.create_subscription(GlanceState, "glance/state", states.append, 10)
     cli = subprocess.Popen([str(resolve_executable("haptic_glance_controller", "glance_cli")),
                             "--x", "0.0", "--phi", "0.0"], env=stack.g.env,
-                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                           # a suite started in the background (`cmd &`) inherits SIGINT
+                           # ignored, and Python then never raises KeyboardInterrupt
+                           preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         stack.g.spin_until(lambda: any(s.state == GlanceState.GO_DOWN for s in states), 30,
                            "the CLI's glance to reach Go Down")

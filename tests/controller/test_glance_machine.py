@@ -284,17 +284,33 @@ def test_housing_hits_first(rig, x: float, phi: float) -> None:
     assert rig[2].phase == Phase.DONE  # and it went back up
 
 
-def test_a_descent_stalled_on_a_slope_ends_stalled_not_timeout(rig) -> None:
-    """The prism's ridge at x = 0.75 holds the level pad's housing rim: no taxel fires, the
-    force stays under max_force and the soft arm's lag under the deviation threshold. The
-    descent ends STALLED a second after it was planned to reach the bottom (it waited the whole
-    10 s go_down_timeout before), and the arm goes back up."""
+def test_the_housing_rim_on_the_prism_ridge_ends_the_descent_as_a_housing_contact(rig) -> None:
+    """The prism's ridge at x = 0.75 holds the level pad's housing rim: no taxel fires. The
+    force passes housing_force long before max_force or the deviation threshold: HIGH_FORCE
+    ("housing contact") at once, under the 1.2 x max_force bound, and the arm goes back up."""
     r = glance(rig, "zone_1", 0.75, 0.0, obj="prism")
+    res = r.result
+    assert res.outcome == Outcome.HIGH_FORCE and res.message.startswith("housing contact"), \
+        res.message
+    assert r.image is None
+    assert DEFAULTS["housing_force"] <= res.event_force < DEFAULTS["max_force"]
+    assert r.peak_ft_contact <= 1.2 * DEFAULTS["max_force"]
+    assert res.go_down_duration < 3.0
+    assert rig[2].phase == Phase.DONE
+
+
+def test_a_descent_stalled_on_a_slope_ends_stalled_not_timeout(rig, config: WorldConfig) -> None:
+    """Without the housing stop the ridge holds the rim: the force stays under max_force and
+    the soft arm's lag under the deviation threshold. The descent ends STALLED a second after
+    it was planned to reach the bottom (it waited the whole 10 s go_down_timeout before), and
+    the arm goes back up."""
+    m = GlanceMachine({"housing_force": 1000.0}, config.zones)
+    r = glance(rig, "zone_1", 0.75, 0.0, obj="prism", machine=m)
     res = r.result
     assert res.outcome == Outcome.STALLED, res.message
     assert r.image is None and res.peak_force < DEFAULTS["max_force"]
     assert res.go_down_duration < DEFAULTS["go_down_timeout"] / 2
-    assert rig[2].phase == Phase.DONE
+    assert m.phase == Phase.DONE
 
 
 def test_no_contact_above_an_empty_zone(rig, config: WorldConfig) -> None:

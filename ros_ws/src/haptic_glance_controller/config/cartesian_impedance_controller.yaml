@@ -18,7 +18,7 @@ cartesian_impedance_controller:
     reach_velocity_tolerance: 0.01
     state_timeout: 0.5
     velocity_feedforward: true
-    posture_gain: 0.0            # 1.0 once the dataset is re-recorded with it (README)
+    posture_gain: 1.0
     ik_damping: 0.05
     ik_max_iter: 50
     ik_tol_pos: 1.0e-05

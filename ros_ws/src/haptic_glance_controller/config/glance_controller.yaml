@@ -8,7 +8,7 @@ glance_controller:
     approach_height: 0.1
     settle_time: 0.1
     fast_speed: 0.15
-    slow_speed: 0.03
+    slow_speed: 0.025
     descent_acceleration: 1.5
     slow_clearance: 0.015
     max_object_height: 0.06
@@ -16,6 +16,7 @@ glance_controller:
     min_height: -0.01
     pressure_threshold: 0.25
     max_force: 15.0
+    housing_force: 5.0
     move_deviation_threshold: 0.03
     probe_deviation_threshold: 0.03
     move_linear_velocity: 0.25

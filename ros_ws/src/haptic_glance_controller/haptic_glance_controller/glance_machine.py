@@ -12,6 +12,8 @@ this tick's sample as the event sample, publish transitions, answer the service)
             First event ends it:
               tactile max >= pressure_threshold     -> SUCCESS (capture this tick's sample)
               |F - F_free| >= max_force             -> HIGH_FORCE
+              |F - F_free| >= housing_force         -> HIGH_FORCE ("housing contact": a load
+                                                       the pad does not feel)
               controller DEVIATION (event/STOPPED)  -> DEVIATION
               REACHED at min_height                 -> NO_CONTACT
               stall_time after the slow motion's
@@ -26,15 +28,22 @@ this tick's sample as the event sample, publish transitions, answer the service)
     Go Down); FAILED = aborted (the arm is left where the controller holds it).
 
 Why this descent profile: the first release's bare-MuJoCo probe measured the force at the tactile
-event vs speed (notes: 2 cm/s -> 1.5-2.7 N, 5 cm/s -> 4-7 N, 10 cm/s -> 9-15 N), so the descent is 3
-cm/s wherever the pad (tilted: its lowest housing corner) can meet an object (3 cm/s: ~2 N peak),
-and 15 cm/s above it, braking at 1.5 m/s^2 (10 ms, 7.5 mm) before the slow zone: no object can be
-met there, and the descent dominates a glance's time, which the dataset's 6724 glances pay for.
-A descent that stops on a surface without any event (the housing rim on a slope: the force stays
-under max_force, the soft arm's lag under the deviation threshold) used to wait for
-go_down_timeout (10 s; 340 of the first dataset's glances); it ends STALLED stall_time after the
-slow motion was planned to reach min_height.
+event vs speed (notes: 2 cm/s -> 1.5-2.7 N, 5 cm/s -> 4-7 N, 10 cm/s -> 9-15 N), so the descent is
+slow (2.5 cm/s) wherever the pad (tilted: its lowest housing corner) can meet an object, and 15
+cm/s above it, braking at 1.5 m/s^2 (10 ms, 7.5 mm) before the slow zone: no object can be met
+there, and the descent dominates a glance's time, which the dataset's 6724 glances pay for.
 
+Why the housing stop (issue 14: peak force <= 1.2 max_force): read at 1 kHz, the rigid housing
+rim's first millisecond of contact gives ~6 N per cm/s of approach speed (19 N at 3 cm/s, 16 N at
+2.5 cm/s), and a rim that slides down a slope or rests on the table at 3-6 N, under max_force,
+went on until it caught an edge (up to 38 N). The pad alone reaches the tactile threshold at
+2-2.5 N, so a force of housing_force before any tactile event is the housing: the glance ends
+HIGH_FORCE at once. Over 150 random poses (1 kHz, plain loop) the worst peak fell from 36 N (11
+above 18 N) to 15.9 N, 3 of 62 SUCCESS glances became HIGH_FORCE, and a glance took 2 % less sim
+time (fewer descents pressing on until max_force or the deviation threshold).
+A descent that stops on a surface without any event (the soft arm's lag under the deviation
+threshold) used to wait for go_down_timeout (10 s; 340 of the first dataset's glances); it ends
+STALLED stall_time after the slow motion was planned to reach min_height.
 
 Controller reports lag a request by a few lockstep cycles in ROS, so the machine filters them:
 - acknowledgement: REACHED / STOPPED count only once the controller reports the target last
@@ -67,8 +76,8 @@ DEFAULTS: dict[str, Any] = {
     "approach_height": 0.10,       # m: To Pos / Go Up height (paper: predefined level)
     "settle_time": 0.1,            # s: wait after To Pos REACHED before taring the F/T
     "fast_speed": 0.15,            # m/s: descent above the slow zone (no object reaches it)
-    "slow_speed": 0.03,            # m/s: descent where contact is possible (1.8-2.2 N peak on
-                                   # the prism vs 1.3-1.8 N at 2 cm/s; 25 % less Go Down time)
+    "slow_speed": 0.025,           # m/s: descent where contact is possible; a rigid rim's
+                                   # impact grows with it (1 kHz peaks: 19 N at 3 cm/s, 16 N)
     "descent_acceleration": 1.5,   # m/s^2: 0.1 s from fast to rest (7.5 mm)
     "slow_clearance": 0.015,       # m: slow down this far above the tallest object
     "max_object_height": 0.06,     # m: tallest object (objects are 5-5.5 cm)
@@ -76,6 +85,8 @@ DEFAULTS: dict[str, Any] = {
     "min_height": -0.01,           # m: bottom of the descent (1 cm into the table: always touches)
     "pressure_threshold": 0.25,    # normalised: any taxel >= this -> tactile event (0.5 mm, ~2.5 N)
     "max_force": 15.0,             # N: |F - F_free| -> HIGH_FORCE (> the tactile trigger force)
+    "housing_force": 5.0,          # N: |F - F_free| before any tactile event -> HIGH_FORCE
+                                   # (housing contact: the pad alone triggers at 2-2.5 N)
     "move_deviation_threshold": 0.03,   # m: To Pos / Go Up (free-space lag at 0.25 m/s ~11 mm)
     "probe_deviation_threshold": 0.03,  # m: Go Down (~8 N at the soft ~280 N/m pad stiffness)
     "move_linear_velocity": 0.25,  # m/s: To Pos
@@ -146,6 +157,7 @@ class GlanceParams:
     min_height: float = DEFAULTS["min_height"]
     pressure_threshold: float = DEFAULTS["pressure_threshold"]
     max_force: float = DEFAULTS["max_force"]
+    housing_force: float = DEFAULTS["housing_force"]
     move_deviation_threshold: float = DEFAULTS["move_deviation_threshold"]
     probe_deviation_threshold: float = DEFAULTS["probe_deviation_threshold"]
     move_linear_velocity: float = DEFAULTS["move_linear_velocity"]
@@ -452,6 +464,10 @@ class GlanceMachine:
                 event = (Outcome.SUCCESS, f"tactile {tactile_max:.3f} >= "
                                           f"{p.pressure_threshold}")
                 action.capture = True
+            elif p.housing_force <= fmag < p.max_force:
+                event = (Outcome.HIGH_FORCE, f"housing contact: force {fmag:.2f} N >= "
+                                             f"{p.housing_force} N, tactile max "
+                                             f"{tactile_max:.3f} < {p.pressure_threshold}")
             elif fmag >= p.max_force or getattr(deviation_event, "kind", "") == "high_force":
                 # the controller's own force stop (same threshold, checked at its loop rate)
                 fmag = max(fmag, float(getattr(deviation_event, "value", 0.0) or 0.0))

@@ -96,10 +96,10 @@ DEFAULTS: dict[str, Any] = {
     # robot's home posture, inside the task's null space (the tool does not move). Without it
     # every motion starts from the measured joints and the swivel drifts with each collision:
     # the first 41x41x4 re-record ran joint 2 into its limit after ~400 glances. 1.0 holds it
-    # (tests/controller); 0 (off) until the dataset is re-recorded with it: it changes the
-    # arm's posture, so its compliance at the pad, and the shipped models then misread live
-    # glances (a 2-glance identification of the cuboid said "house")
-    "posture_gain": 0.0,
+    # (tests/controller). It sets the arm's posture, so its compliance at the pad: a dataset
+    # recorded with one value and run live with another is misread (a 2-glance identification
+    # of the cuboid said "house" with 1.0 on a dataset recorded with 0)
+    "posture_gain": 1.0,
     # IK: damped least squares (lambda), iterations per cycle, tolerances (m, rad)
     "ik_damping": 0.05,
     "ik_max_iter": 50,

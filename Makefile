@@ -51,7 +51,8 @@ plots: build
 	$(RUN) ham_plot --out docs
 
 # The full reliability run (docs/reliability.md): faults injected into every node, every
-# interface fuzzed, the adversarial glance set; figures in out/reliability/. `make test` runs a
+# interface fuzzed, the adversarial glance set, the 1 kHz force bound; figures in
+# out/reliability/. `make test` runs a
 # bounded, seeded version of the same tests.
 reliability: build
 	mkdir -p out/reliability && set -o pipefail && HAPTIC_FULL_RELIABILITY=1 HAPTIC_RELIABILITY_OUT=out/reliability \

@@ -78,6 +78,23 @@ def test_a_cancelled_identification_stops_after_the_current_glance(agent) -> Non
     assert len(res.probabilities) == 4 and res.label in res.class_names
 
 
+def test_an_identification_stops_when_sure(agent) -> None:
+    g = agent
+    place = g.client(PlaceObject, "sim/place_object", timeout=30)
+    ident = g.action_client(IdentifyObject, "identify_object", timeout=30)
+    assert g.call(place, PlaceObject.Request(object="cuboid", zone="zone_1")).success
+    res, status = g.run_action(ident, IdentifyObject.Goal(zone="zone_1", num_glances=5,
+                                                          confidence=0.9), timeout=120)
+    assert res.success and status == GoalStatus.STATUS_SUCCEEDED, res.message
+    assert res.label == "cuboid" and max(res.probabilities) >= 0.9
+    assert 1 <= len(res.x) < 5 and "of 5 (sure: p >= 0.9)" in res.message
+    for bad in (1.5, -0.1, float("nan")):
+        res, status = g.run_action(ident, IdentifyObject.Goal(zone="zone_1", num_glances=5,
+                                                              confidence=bad), timeout=60)
+        assert not res.success and "confidence must be in [0, 1]" in res.message
+        assert status == GoalStatus.STATUS_ABORTED and len(res.x) == 0
+
+
 def test_bad_requests_fail_clearly(agent) -> None:
     ident = agent.action_client(IdentifyObject, "identify_object", timeout=30)
     res, status = agent.run_action(ident, IdentifyObject.Goal(zone="zone_9", num_glances=1),

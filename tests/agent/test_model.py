@@ -223,3 +223,52 @@ def test_eval_table_and_plots_from_checkpoints(ds, tmp_path: Path, capsys) -> No
     (models / model_name(1, False)).write_bytes(b"broken")
     assert main_eval(["--models", str(models), "--dataset", str(data)]) == 2
     assert "not a loadable checkpoint" in capsys.readouterr().err
+
+
+def test_stop_when_sure_answers_at_the_first_sure_glance() -> None:
+    from ham_agent.train import stop_when_sure
+
+    p = torch.tensor([  # 3 episodes x 3 glances x 2 classes (probabilities)
+        [[0.6, 0.4], [0.95, 0.05], [0.2, 0.8]],  # sure (and right) at glance 2, wrong later
+        [[0.3, 0.7], [0.4, 0.6], [0.45, 0.55]],  # never sure: the last glance's answer
+        [[0.01, 0.99], [0.9, 0.1], [0.9, 0.1]],  # sure (and wrong) at glance 1
+    ])
+    labels = torch.tensor([0, 1, 0])
+    acc, used = stop_when_sure(p.log(), labels, 0.9)
+    assert acc == pytest.approx(2 / 3) and used == pytest.approx((2 + 3 + 1) / 3)
+    acc, used = stop_when_sure(p.log(), labels, 1.5)  # never early: the fixed-count answer
+    assert acc == pytest.approx(2 / 3) and used == 3.0
+
+
+def test_stop_when_sure_curves_and_the_chosen_rule(ds, tmp_path: Path, capsys) -> None:
+    from ham_agent.evaluate import best_stop_rule, main_eval
+    from ham_agent.train import model_name
+
+    data = tmp_path / "syn.h5"
+    make_synthetic(data)
+    models = tmp_path / "models"
+    for glances, steps in ((1, 40), (3, 300)):
+        tc = TrainConfig(glances=glances, steps=steps, eval_every=steps, eval_batches=2)
+        train(ds, HamConfig(), tc, models / model_name(glances, False), progress=False)
+    js = tmp_path / "sws.json"
+    assert main_eval(["--models", str(models), "--dataset", str(data), "--batches", "4",
+                      "--stop-when-sure", "--plot", str(tmp_path / "sws.png"),
+                      "--json", str(js)]) == 0
+    assert (tmp_path / "sws.png").read_bytes()[:4] == b"\x89PNG"
+    import json
+
+    rows = json.loads(js.read_text())["rows"]
+    three = [r for r in rows if r["glances"] == 3]
+    fixed = next(r for r in three if r["confidence"] >= 1.0)
+    assert fixed["mean_glances"] == 3.0
+    # a lower confidence stops sooner, never later
+    used = [r["mean_glances"] for r in sorted(three, key=lambda r: r["confidence"])]
+    assert used == sorted(used) and used[0] < 3.0
+    assert "| 3 | fixed |" in capsys.readouterr().out
+    # the chosen rule reaches the accuracy asked for, beating the fixed counts it undercuts
+    best = best_stop_rule(rows, accuracy=0.0)
+    assert best is not None and best["confidence"] < 1.0
+    assert all(best["accuracy"] >= r["accuracy"] for r in rows
+               if r["confidence"] >= 1.0 and r["mean_glances"] <= best["mean_glances"])
+    with pytest.raises(SystemExit):  # argparse: exit 2 with the reason
+        main_eval(["--plot", str(tmp_path / "x.png")])

@@ -1,12 +1,16 @@
 """`ham_agent`: identifies the object in a zone online with a trained HAM.
 
-The `identify_object` action (haptic_msgs/action/IdentifyObject, goal: zone, num_glances)
-loads the model trained for that many glances (shipped in ham_agent/models, or `models_dir`)
+The `identify_object` action (haptic_msgs/action/IdentifyObject, goal: zone, num_glances,
+confidence) loads the model trained for that many glances (shipped in ham_agent/models, or
+`models_dir`)
 and runs the HAM's episode step API (`begin`, `next_pose`, `step`: the same calls training
 makes on the dataset) against the robot: each pose runs as an `execute_glance` goal, and its
 pressure image (all-zero for a failed glance, as in the dataset) is folded into the LSTM.
 After each glance it publishes the belief (feedback and `ham/belief`); after the last it
-answers with the most probable object. A cancel stops after the current glance.
+answers with the most probable object. Stop when sure: with a confidence, the identification
+ends at the first glance whose top probability reaches it (`ham_eval --stop-when-sure` measures
+the rules offline; `num_glances` 0 runs the node's default rule). A cancel stops after the
+current glance.
 
 Threads: the execute_glance action client lives on a helper node (with the process's remaps)
 spun by its own executor, so the action's execute callback can wait for glances without
@@ -77,6 +81,10 @@ class AgentNode(Node):
         models = self.declare_parameter("models_dir", "").value
         self.models_dir = Path(models) if models else default_models_dir()
         self.default_glances = int(self.declare_parameter("default_glances", 8).value)
+        self.default_confidence = float(self.declare_parameter("default_confidence", 0.0).value)
+        if not 0.0 <= self.default_confidence <= 1.0:  # NaN fails too
+            raise ValueError(f"default_confidence must be in [0, 1] (0 = off), got "
+                             f"{self.default_confidence}")
         self.policy = self.declare_parameter("policy", "greedy").value
         self.glance_timeout = float(self.declare_parameter("glance_timeout", 60.0).value)
         seed = int(self.declare_parameter("seed", 0).value)
@@ -174,6 +182,11 @@ class AgentNode(Node):
         req, res = goal_handle.request, IdentifyObject.Result()
         t0 = time.monotonic()
         n = int(req.num_glances) or self.default_glances
+        sure = float(req.confidence) if req.num_glances else self.default_confidence
+        if not 0.0 <= sure <= 1.0:  # NaN fails too
+            res.message = f"confidence must be in [0, 1] (0 = all glances), got {sure}"
+            goal_handle.abort()
+            return res
         if not self._lock.acquire(blocking=False):
             res.message = "busy: an identification is running"
             goal_handle.abort()
@@ -201,6 +214,8 @@ class AgentNode(Node):
                 res.outcomes.append(int(g.outcome))
                 self._publish_belief(model, state, req.zone, k + 1, n, names, probs, goal_handle,
                                      x, phi, int(g.outcome))
+                if sure > 0.0 and float(probs.max()) >= sure:
+                    break
             if probs is not None:
                 best = int(torch.argmax(probs))
                 res.label = names[best]
@@ -210,8 +225,9 @@ class AgentNode(Node):
                                + (f"; belief so far: {res.label}" if probs is not None else ""))
             else:
                 res.success = True
+                early = f" of {n} (sure: p >= {sure:g})" if len(res.x) < n else ""
                 res.message = (f"{res.label} (p = {max(res.probabilities):.3f}) "
-                               f"after {n} glances")
+                               f"after {len(res.x)}{early} glances")
         except (CheckpointError, GlanceFailed) as exc:
             res.success, res.message = False, str(exc)
             self.get_logger().error(res.message)

@@ -2,10 +2,13 @@
 where the policy glances.
 
     ham_eval [--models DIR] [--dataset FILE]        # markdown table: learned vs random poses
+    ham_eval --stop-when-sure [--plot FILE]         # accuracy vs mean glances per confidence
     ham_plot [--models DIR] [--out docs/]           # learning_curves.png, glance_heatmap.png
 
 Evaluation is the paper's protocol: 100 batches of 64 episodes, every object 16 times per
 batch, poses sampled from each model's policy (the random-pose models: uniform poses).
+Stop when sure: the same episodes of each learned model, each answered at its first glance
+whose top probability reaches the confidence (at most the model's glance count).
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -22,9 +26,10 @@ from .checkpoint import CheckpointError, load_checkpoint
 from .dataset import DatasetError, load_dataset
 from .lookup import PHI_SCALE, GlanceTable
 from .paths import default_dataset_path, default_models_dir
-from .train import evaluate_policy, metrics_path, model_name
+from .train import evaluate_policy, evaluation_beliefs, metrics_path, model_name, stop_when_sure
 
 GLANCES = range(1, 11)
+CONFIDENCES = (0.9, 0.95, 0.99, 0.995, 0.998, 0.999, 0.9995, 0.9999)
 
 
 def evaluate_dir(models: Path, table: GlanceTable, batches: int = 100) -> dict[str, dict]:
@@ -40,6 +45,79 @@ def evaluate_dir(models: Path, table: GlanceTable, batches: int = 100) -> dict[s
                                       f"dataset has {list(table.objects)}")
             out[path.name] = {"glances": n, "random": rnd,
                               **evaluate_policy(model, table, n, rnd, batches=batches)}
+    return out
+
+
+def stop_when_sure_curves(models: Path, table: GlanceTable, glances: Sequence[int] = GLANCES,
+                          confidences: Sequence[float] = CONFIDENCES, batches: int = 100
+                          ) -> list[dict[str, float]]:
+    """Per learned model and confidence: accuracy and mean glances used; the fixed-count
+    answer of each model is its row with confidence 1 (never sure early)."""
+    rows = []
+    for n in glances:
+        path = models / model_name(n, False)
+        if not path.is_file():
+            continue
+        model, _ = load_checkpoint(path)
+        runs = evaluation_beliefs(model, table, n, False, batches=batches)
+        labels = torch.cat([lab for lab, _ in runs])
+        beliefs = torch.cat([lp for _, lp in runs])
+        for c in (*confidences, 1.0 + 1e-9):
+            acc, used = stop_when_sure(beliefs, labels, c)
+            rows.append({"glances": n, "confidence": min(c, 1.0), "accuracy": acc,
+                         "mean_glances": used})
+    return rows
+
+
+def best_stop_rule(rows: Sequence[dict[str, float]], accuracy: float = 0.995
+                   ) -> dict[str, float] | None:
+    """The rule (model, confidence) with the fewest mean glances among those that reach
+    `accuracy` and beat every fixed-count model's accuracy they do not out-glance."""
+    fixed = [r for r in rows if r["confidence"] >= 1.0]
+    good = [r for r in rows if r["confidence"] < 1.0 and r["accuracy"] >= accuracy
+            and all(r["accuracy"] >= f["accuracy"] for f in fixed
+                    if f["mean_glances"] <= r["mean_glances"])]
+    return min(good, key=lambda r: (r["mean_glances"], -r["accuracy"])) if good else None
+
+
+def stop_table(rows: Sequence[dict[str, float]]) -> str:
+    lines = ["| model | confidence | accuracy | mean glances |", "|---:|---:|---:|---:|"]
+    for r in rows:
+        c = "fixed" if r["confidence"] >= 1.0 else f"{r['confidence']:g}"
+        lines.append(f"| {r['glances']} | {c} | {r['accuracy'] * 100:.2f} % | "
+                     f"{r['mean_glances']:.2f} |")
+    return "\n".join(lines)
+
+
+def plot_stop_when_sure(rows: Sequence[dict[str, float]], out: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=110)
+    cmap = plt.get_cmap("viridis")
+    fixed = sorted((r for r in rows if r["confidence"] >= 1.0), key=lambda r: r["glances"])
+    ax.plot([r["mean_glances"] for r in fixed], [r["accuracy"] * 100 for r in fixed], "k.--",
+            label="fixed glance count")
+    for n in sorted({r["glances"] for r in rows}):
+        own = [r for r in rows if r["glances"] == n and r["confidence"] < 1.0]
+        if n > 1 and own:
+            ax.plot([r["mean_glances"] for r in own], [r["accuracy"] * 100 for r in own], "o-",
+                    ms=3, color=cmap((n - 1) / 9), label=f"{n}-glance model, stop when sure")
+    best = best_stop_rule(rows)
+    if best:
+        ax.plot(best["mean_glances"], best["accuracy"] * 100, "r*", ms=12,
+                label=f"default: {best['glances']} glances, p >= {best['confidence']:g}")
+    ax.set_xlabel("mean glances used")
+    ax.set_ylabel("accuracy (%)")
+    ax.set_ylim(max(90.0, min(r["accuracy"] * 100 for r in rows) - 0.5), 100.1)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out)
+    plt.close(fig)
     return out
 
 
@@ -131,7 +209,18 @@ def main_eval(argv: list[str] | None = None) -> int:
     parser.add_argument("--dataset", default=None)
     parser.add_argument("--batches", type=int, default=100)
     parser.add_argument("--json", default=None, help="also write the results here")
+    parser.add_argument("--stop-when-sure", action="store_true",
+                        help="accuracy vs mean glances when an identification stops at a "
+                             "confidence (each learned model, confidences "
+                             f"{', '.join(map(str, CONFIDENCES))})")
+    parser.add_argument("--plot", default=None, help="with --stop-when-sure: the curve's PNG")
     args = parser.parse_args(argv)
+    if args.batches < 1:
+        parser.error(f"--batches must be >= 1, got {args.batches}")
+    if args.plot and not args.stop_when_sure:
+        parser.error("--plot needs --stop-when-sure")
+    if args.stop_when_sure:
+        return _main_stop(args)
     try:
         models, table = _load(args)
         results = evaluate_dir(models, table, args.batches)
@@ -144,6 +233,29 @@ def main_eval(argv: list[str] | None = None) -> int:
     print(results_table(results))
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=1))
+    return 0
+
+
+def _main_stop(args) -> int:
+    try:
+        models, table = _load(args)
+        rows = stop_when_sure_curves(models, table, batches=args.batches)
+    except (DatasetError, CheckpointError) as exc:
+        print(f"ham_eval: error: {exc}", file=sys.stderr)
+        return 2
+    if not rows:
+        print(f"ham_eval: error: no learned checkpoints in {models}", file=sys.stderr)
+        return 2
+    print(stop_table(rows))
+    best = best_stop_rule(rows)
+    print("\nbest rule (>= 99.5 %, fewest glances): " + (
+        f"{best['glances']}-glance model, confidence {best['confidence']:g}: "
+        f"{best['accuracy'] * 100:.2f} % with {best['mean_glances']:.2f} glances" if best
+        else "none reaches 99.5 %"))
+    if args.plot:
+        print(f"ham_eval: wrote {plot_stop_when_sure(rows, Path(args.plot))}")
+    if args.json:
+        Path(args.json).write_text(json.dumps({"rows": rows, "best": best}, indent=1))
     return 0
 
 

@@ -212,6 +212,27 @@ def evaluate_policy(model: HAM, table: GlanceTable, glances: int, random_policy:
     the poses, and batch sizes that are not a multiple of 8 still go batch by batch).
     `matmul="bfloat16"` evaluates with the rollout's bfloat16 matmuls (faster, not exactly
     the float32 model the agent runs)."""
+    n_cls = table.classes
+    correct = torch.zeros(glances)
+    per_class = torch.zeros(n_cls)
+    total = 0
+    for lab, lpg in evaluation_beliefs(model, table, glances, random_policy, batch_size,
+                                       batches, seed, matmul):
+        hit = lpg.argmax(-1) == lab[:, None]  # (B, T)
+        correct += hit.float().sum(0)
+        per_class.index_add_(0, lab, hit[:, -1].float())
+        total += lab.shape[0]
+    by_glance = (correct / total).tolist()
+    return {"accuracy": by_glance[-1], "accuracy_by_glance": by_glance,
+            "accuracy_per_object": (per_class / (total / n_cls)).tolist(), "episodes": total}
+
+
+@torch.inference_mode()
+def evaluation_beliefs(model: HAM, table: GlanceTable, glances: int, random_policy: bool,
+                       batch_size: int = 64, batches: int = 100, seed: int = 12345,
+                       matmul: str = "float32") -> list[tuple[torch.Tensor, torch.Tensor]]:
+    """The evaluation episodes of `evaluate_policy`: (labels (B,), log-probabilities after
+    each glance (B, T, C)) per rollout."""
     model.eval()
     gen = torch.Generator().manual_seed(seed)
     n_cls = table.classes
@@ -230,21 +251,24 @@ def evaluate_policy(model: HAM, table: GlanceTable, glances: int, random_policy:
                                every_glance=True, matmul=matmul,
                                noise=noise[:, i:i + n].reshape(glances, n * b, 2))
             runs.append((lab, ep.log_probs_by_glance))
-    else:
-        runs = [(labels, model.rollout(sensor, labels, glances, random_policy=random_policy,
-                                       generator=gen, every_glance=True,
-                                       matmul=matmul).log_probs_by_glance)
-                for _ in range(batches)]
-    correct = torch.zeros(glances)
-    per_class = torch.zeros(n_cls)
-    for lab, lpg in runs:
-        hit = lpg.argmax(-1) == lab[:, None]  # (B, T)
-        correct += hit.float().sum(0)
-        per_class.index_add_(0, lab, hit[:, -1].float())
-    total = batches * b
-    by_glance = (correct / total).tolist()
-    return {"accuracy": by_glance[-1], "accuracy_by_glance": by_glance,
-            "accuracy_per_object": (per_class / (total / n_cls)).tolist(), "episodes": total}
+        return runs
+    return [(labels, model.rollout(sensor, labels, glances, random_policy=random_policy,
+                                   generator=gen, every_glance=True,
+                                   matmul=matmul).log_probs_by_glance)
+            for _ in range(batches)]
+
+
+def stop_when_sure(log_probs_by_glance: torch.Tensor, labels: torch.Tensor,
+                   confidence: float) -> tuple[float, float]:
+    """(accuracy, mean glances used) when each episode stops at its first glance whose top
+    probability reaches `confidence` (at most all T): the answer is that glance's belief.
+    `confidence` > 1 never stops early (the fixed-count answer)."""
+    top, guess = log_probs_by_glance.exp().max(-1)  # (B, T)
+    sure = top >= confidence
+    sure[:, -1] = True
+    stop = sure.float().argmax(-1)  # index of the first sure glance
+    answer = guess.gather(1, stop[:, None])[:, 0]
+    return float((answer == labels).float().mean()), float(stop.float().mean()) + 1.0
 
 
 RESUME_FORMAT = "ham-train-resume"

@@ -25,6 +25,7 @@ setup(
             "haptic_launch = haptic_bringup.launcher:main",
             "graph_monitor = haptic_bringup.graph_monitor:main",
             "collect_dataset = haptic_bringup.collect:main",
+            "ham_online_eval = haptic_bringup.online_eval:main",
             "driver_conformance = haptic_bringup.conformance:main",
             "wait_for_driver = haptic_bringup.wait_for_driver:main",
         ],

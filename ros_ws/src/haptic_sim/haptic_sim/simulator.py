@@ -27,6 +27,7 @@ import mujoco
 import numpy as np
 
 from .impedance import JointImpedance
+from .noise import SensorNoise
 from .tactile import TactileArray
 from .world import WorldConfig, build_model
 
@@ -70,10 +71,13 @@ class HapticSimulator:
         self._f_adr = _sensor_slice(m, "ft_force")
         self._t_adr = _sensor_slice(m, "ft_torque")
         self._mocap = {name: int(m.body_mocapid[m.body(name).id]) for name in cfg.objects}
-        noise = cfg.raw.get("noise", {}) or {}
-        self._noise_force = float(noise.get("force_std", 0.0))
-        self._noise_torque = float(noise.get("torque_std", 0.0))
-        self._noise_tactile = float(noise.get("tactile_std", 0.0))
+        noise = SensorNoise.from_dict(cfg.raw.get("noise"))
+        self._noise_force = float(noise.force_std)
+        self._noise_torque = float(noise.torque_std)
+        self._noise_tactile = float(noise.tactile_std)
+        # the sensor's own defects: fixed for this seed, whatever resets and readings follow
+        self._taxel_gain = noise.taxel_map((self.tactile.rows, self.tactile.cols),
+                                           np.random.default_rng([self.seed, 1]))
         self._placed: dict[str, tuple[str, float, float, float]] = {}  # zone -> (obj, dx, dy, dyaw)
         self._tau = np.zeros(len(jids))
         self.reset()
@@ -164,6 +168,8 @@ class HapticSimulator:
     def tactile_image(self) -> np.ndarray:
         """Myrmex pressure image, float32 (16, 16) in [0, 1]; order in haptic_sim.tactile."""
         img = self.tactile.image(self.data.sensordata)
+        if self._taxel_gain is not None:
+            img = np.clip(img * self._taxel_gain, 0.0, 1.0).astype(np.float32)
         if self._noise_tactile:
             img = np.clip(img + self._rng.normal(0.0, self._noise_tactile, img.shape), 0.0, 1.0)
             img = img.astype(np.float32)

@@ -1,0 +1,334 @@
+"""`ham_online_eval`: the paper's online evaluation (Fig. 4, right) through the whole graph.
+
+    ham_online_eval --out out/online_eval                       # the paper's protocol
+    ham_online_eval --out DIR --zone zone_2 --jitter 0.01,0.01,5 # other zone, placement jitter
+    ham_online_eval --out DIR --quick                            # 1 and 2 glances, 1 trial
+
+Each presentation places an object with sim/place_object and asks ham_agent's identify_object
+for the answer: agent -> glance controller -> Cartesian controller -> MuJoCo sim, separate
+processes over DDS, in leased domains (`--workers` robot stacks side by side). The graph each
+worker runs is written to OUT/graph.yaml (and OUT/world.yaml with `--noise`). Results:
+OUT/results.csv (one row per identification), table.md (beside the paper's figures),
+accuracy.png, summary.json; answers are appended to OUT/answers.jsonl as they come, so a rerun
+with the same options resumes. Protocol and tables: ham_agent.online_eval.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+import threading
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import yaml
+from ham_agent.online_eval import (
+    Answer,
+    EvalError,
+    Jitter,
+    Presentation,
+    csv_row,
+    plan,
+    table,
+    write_outputs,
+)
+
+OBJECTS = ("cuboid", "prism", "half_cylinder", "house")
+QUICK = {"glances": [1, 2], "trials": 1, "presentations": 1}
+
+
+def parse_glances(text: str) -> list[int]:
+    """'1-10' or '1,2,8' -> glance counts."""
+    try:
+        if "-" in text:
+            a, b = (int(v) for v in text.split("-"))
+            return list(range(a, b + 1))
+        return [int(v) for v in text.split(",")]
+    except ValueError as exc:
+        raise EvalError(f"--glances must be A-B or A,B,..., got {text!r}") from exc
+
+
+def parse_noise(text: str) -> dict[str, float]:
+    """'TACTILE_STD,DEAD_TAXELS,GAIN_STD' -> world.yaml's noise section."""
+    parts = text.split(",")
+    if len(parts) != 3:
+        raise EvalError(f"--noise must be TACTILE_STD,DEAD_TAXELS,GAIN_STD, got {text!r}")
+    try:
+        std, dead, gain = float(parts[0]), int(parts[1]), float(parts[2])
+    except ValueError as exc:
+        raise EvalError(f"--noise must be a number, an integer and a number, got {text!r}") \
+            from exc
+    return {"tactile_std": std, "dead_taxels": dead, "gain_std": gain}
+
+
+def write_graph(out: Path, args, world: Path | None) -> Path:
+    """The graph every worker runs: the glance stack and ham_agent (lockstep sim)."""
+    sim = {"lockstep": True, "lockstep_lag": 1, "seed": args.seed}
+    if world is not None:
+        sim["world_file"] = str(world)
+    agent = {"policy": args.policy, "seed": args.seed}
+    if args.models:
+        agent["models_dir"] = str(Path(args.models).resolve())
+    graph = {
+        "description": "ham_online_eval: sim (lockstep) + controllers + HAM agent",
+        "params": ["pkg://haptic_bringup/config/common.yaml"],
+        "nodes": [
+            {"name": "haptic_sim", "role": "driver", "package": "haptic_sim",
+             "executable": "sim_node", "params": ["pkg://haptic_sim/config/sim.yaml"],
+             "parameters": sim},
+            {"name": "cartesian_impedance_controller", "package": "haptic_glance_controller",
+             "executable": "cartesian_controller_node",
+             "params": ["pkg://haptic_glance_controller/config/"
+                        "cartesian_impedance_controller.yaml"]},
+            {"name": "glance_controller", "package": "haptic_glance_controller",
+             "executable": "glance_node",
+             "params": ["pkg://haptic_glance_controller/config/glance_controller.yaml"]},
+            {"name": "ham_agent", "package": "ham_agent", "executable": "ham_agent_node",
+             "params": ["pkg://ham_agent/config/ham_agent.yaml"], "parameters": agent},
+        ],
+    }
+    path = out / "graph.yaml"
+    path.write_text(yaml.safe_dump(graph, sort_keys=False))
+    return path
+
+
+def write_world(out: Path, noise: dict[str, float]) -> Path:
+    """The installed world with a sensor-noise section (haptic_sim.noise validates it)."""
+    from .graph_spec import share_dir
+
+    world = yaml.safe_load((share_dir("haptic_sim") / "config" / "world.yaml").read_text())
+    world["noise"] = noise
+    path = out / "world.yaml"
+    path.write_text(yaml.safe_dump(world, sort_keys=False))
+    return path
+
+
+class Worker:
+    """One graph + one online_eval_client in a leased domain; answers arrive on `answers`."""
+
+    def __init__(self, k: int, jobs: list[Presentation], graph: Path, out: Path,
+                 on_answer, timeout: float) -> None:
+        from .processes import DomainLease, resolve_executable, spawn
+
+        self.k = k
+        self.lease = DomainLease()
+        env = {"ROS_DOMAIN_ID": str(self.lease.domain_id),
+               "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "PYTHONUNBUFFERED": "1",
+               "RCUTILS_COLORIZED_OUTPUT": "0"}
+        import os
+
+        env = {**os.environ, **env}
+        logs = out / "logs"
+        logs.mkdir(parents=True, exist_ok=True)
+        self.graph_log = open(logs / f"worker{k}_graph.log", "a")  # noqa: SIM115
+        self.graph = spawn([str(resolve_executable("haptic_bringup", "haptic_launch")),
+                            str(graph)], env=env, stdout=self.graph_log)
+        jobs_file = logs / f"worker{k}_jobs.json"
+        jobs_file.write_text(json.dumps([asdict(p) for p in jobs]))
+        self.log_path = logs / f"worker{k}_client.log"
+        self.proc = spawn([str(resolve_executable("ham_agent", "online_eval_client")),
+                           "--jobs", str(jobs_file), "--timeout", str(timeout)], env=env)
+        self._on_answer = on_answer
+        self.thread = threading.Thread(target=self._read, daemon=True)
+        self.thread.start()
+
+    def _read(self) -> None:
+        with open(self.log_path, "a") as log:
+            for line in self.proc.stdout:
+                if line.startswith("RESULT "):
+                    self._on_answer(Answer(**json.loads(line[7:])))
+                else:
+                    log.write(line)
+                    log.flush()
+
+    def stop(self) -> None:
+        from .processes import stop
+
+        stop([self.proc, self.graph], grace_s=5.0)
+        self.thread.join(timeout=2.0)
+        self.graph_log.close()
+        self.lease.release()
+
+
+def _options(args) -> dict:
+    """What defines the run (a resumed run must match)."""
+    keys = ("glances", "trials", "presentations", "zone", "jitter", "policy", "confidence",
+            "noise", "seed", "models")
+    return {k: getattr(args, k) for k in keys}
+
+
+def _load_answers(out: Path, options: dict, presentations: list[Presentation]
+                  ) -> dict[int, Answer]:
+    """Answers already in OUT (same options), by presentation index."""
+    opts, answers = out / "options.json", out / "answers.jsonl"
+    if opts.is_file():
+        have = json.loads(opts.read_text())
+        if have != json.loads(json.dumps(options)):
+            raise EvalError(f"{out} holds a run with other options ({have}); use another --out "
+                            "or delete it")
+    out.mkdir(parents=True, exist_ok=True)
+    opts.write_text(json.dumps(options, indent=1))
+    done: dict[int, Answer] = {}
+    lines = answers.read_text().splitlines() if answers.is_file() else []
+    for i, line in enumerate(lines):
+        try:
+            a = Answer(**json.loads(line))
+        except (ValueError, TypeError):
+            if i == len(lines) - 1:
+                break  # the last line, cut by a kill
+            raise EvalError(f"{answers}: line {i + 1} is not an answer") from None
+        if 0 <= a.index < len(presentations):
+            done[a.index] = a
+    return done
+
+
+def run(args) -> int:
+    from tqdm import tqdm
+
+    out = Path(args.out)
+    if args.quick:
+        args.glances, args.trials, args.presentations = (",".join(map(str, QUICK["glances"])),
+                                                         QUICK["trials"], QUICK["presentations"])
+    try:
+        jitter = Jitter.parse(args.jitter) if args.jitter else Jitter()
+        glances = parse_glances(args.glances)
+        noise = parse_noise(args.noise) if args.noise else None
+        if args.workers < 1:
+            raise EvalError(f"--workers must be >= 1, got {args.workers}")
+        if args.policy not in ("greedy", "sample"):
+            raise EvalError(f"--policy must be greedy or sample, got {args.policy!r}")
+        if args.models and not any(Path(args.models).glob("ham_g*.pt")):
+            raise EvalError(f"--models {args.models}: no ham_gNN.pt checkpoints there")
+        from haptic_common.zones import ZoneConfig
+
+        zones = ZoneConfig.load().zones
+        if args.zone not in zones:
+            raise EvalError(f"unknown zone {args.zone!r} (zones: {', '.join(sorted(zones))})")
+        presentations = plan(OBJECTS, glances, args.trials, args.presentations, args.zone,
+                             jitter, args.seed, args.confidence)
+        if noise is not None:
+            from haptic_sim.noise import SensorNoise  # validates; the sim reads the same
+
+            SensorNoise.from_dict(noise)
+        done = _load_answers(out, _options(args), presentations)
+    except (EvalError, ValueError, OSError) as exc:
+        print(f"ham_online_eval: error: {exc}", file=sys.stderr)
+        return 2
+    world = write_world(out, noise) if noise is not None else None
+    graph = write_graph(out, args, world)
+    todo = [p for p in presentations if p.index not in done]
+    print(f"ham_online_eval: {len(presentations)} identifications (glances {glances}, "
+          f"{args.trials} trials x {args.presentations} presentations x {len(OBJECTS)} objects) "
+          f"in {args.zone}, jitter {jitter}, policy {args.policy}; {len(done)} already in {out}",
+          flush=True)
+    lock = threading.Lock()
+    t0 = time.monotonic()
+    if todo:
+        answers_file = open(out / "answers.jsonl", "a")  # noqa: SIM115
+
+        def on_answer(a: Answer) -> None:
+            with lock:
+                done[a.index] = a
+                answers_file.write(json.dumps(asdict(a)) + "\n")
+                answers_file.flush()
+
+        try:
+            code = _run_workers(todo, graph, out, on_answer, args, tqdm, lock, done)
+        finally:
+            answers_file.close()
+        if code:
+            return code
+    wall = time.monotonic() - t0
+    rows = [csv_row(p, done[p.index]) for p in presentations]
+    title = (f"{args.zone}, jitter {jitter.dx * 100:g} cm / {jitter.dy * 100:g} cm / "
+             f"{jitter.dyaw * 180 / 3.141592653589793:g} deg, policy {args.policy}"
+             + (f", noise {args.noise}" if args.noise else ""))
+    summary = write_outputs(out, rows, {**_options(args), "wall_s_this_run": round(wall, 1),
+                                        "workers": args.workers}, title)
+    print(table(summary))
+    print(f"ham_online_eval: wrote {out}/results.csv, table.md, accuracy.png, summary.json; "
+          f"this run {len(todo)} identifications in {wall:.0f} s", flush=True)
+    return 0
+
+
+def _run_workers(todo, graph: Path, out: Path, on_answer, args, tqdm, lock, done) -> int:
+    n = min(args.workers, len(todo))
+    stacks: list[Worker] = []
+    stop_reason: list[str] = []
+
+    def on_signal(signum, _frame) -> None:
+        stop_reason.append(signal.Signals(signum).name)
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    start = len(done)
+    try:
+        for k in range(n):
+            stacks.append(Worker(k, todo[k::n], graph, out, on_answer, args.timeout))
+        bar = tqdm(total=len(todo), unit="identification", smoothing=0.05, dynamic_ncols=True)
+        while not stop_reason:
+            with lock:
+                bar.update(len(done) - start - bar.n)
+            codes = [w.proc.poll() for w in stacks]
+            failed = [w for w, c in zip(stacks, codes, strict=True) if c not in (None, 0)]
+            if failed:
+                w = failed[0]
+                tail = w.log_path.read_text()[-2000:] if w.log_path.exists() else ""
+                bar.close()
+                print(f"ham_online_eval: worker {w.k} failed (exit {w.proc.returncode}); the "
+                      f"answers so far are kept, rerun to resume. Log {w.log_path}:\n{tail}",
+                      file=sys.stderr)
+                return 1
+            if all(c == 0 for c in codes):
+                for w in stacks:
+                    w.thread.join(timeout=5.0)  # the last RESULT lines
+                break
+            time.sleep(0.2)
+        bar.update(len(done) - start - bar.n)
+        bar.close()
+        if stop_reason:
+            print(f"ham_online_eval: {stop_reason[0]}: stopped; rerun the same command to "
+                  "resume", file=sys.stderr)
+            return 130
+        missing = [p.index for p in todo if p.index not in done]
+        if missing:
+            print(f"ham_online_eval: {len(missing)} presentations got no answer (first "
+                  f"{missing[0]}); rerun to resume", file=sys.stderr)
+            return 1
+        return 0
+    finally:
+        for w in stacks:
+            w.stop()
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="ham_online_eval", description=__doc__.split("\n")[0])
+    parser.add_argument("--out", required=True, help="results directory (resumable)")
+    parser.add_argument("--glances", default="1-10", help="glance counts: A-B or A,B,...")
+    parser.add_argument("--trials", type=int, default=4)
+    parser.add_argument("--presentations", type=int, default=20,
+                        help="per object and trial")
+    parser.add_argument("--zone", default="zone_1")
+    parser.add_argument("--jitter", default="", metavar="DX,DY,DYAW_DEG",
+                        help="placement jitter: uniform +-DX, +-DY (m), +-DYAW (deg)")
+    parser.add_argument("--policy", default="greedy", help="greedy | sample (the agent's)")
+    parser.add_argument("--confidence", type=float, default=0.0,
+                        help="stop when sure at this top probability (0: all glances)")
+    parser.add_argument("--noise", default="", metavar="STD,DEAD,GAIN_STD",
+                        help="tactile noise: per-taxel Gaussian std, dead taxels, gain spread")
+    parser.add_argument("--models", default="", help="checkpoints (default: the shipped ones)")
+    parser.add_argument("--seed", type=int, default=0, help="jitter, sampling and noise seed")
+    parser.add_argument("--workers", type=int, default=2, help="robot stacks side by side")
+    parser.add_argument("--timeout", type=float, default=300.0,
+                        help="s per identification before a worker gives up")
+    parser.add_argument("--quick", action="store_true",
+                        help="1 and 2 glances, 1 trial, 1 presentation per object")
+    return run(parser.parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

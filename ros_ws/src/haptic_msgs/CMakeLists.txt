@@ -22,6 +22,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/GetDriverInfo.srv"
   "action/ExecuteGlance.action"
   "action/IdentifyObject.action"
+  "action/TrainHam.action"
   DEPENDENCIES builtin_interfaces std_msgs geometry_msgs sensor_msgs action_msgs
 )
 

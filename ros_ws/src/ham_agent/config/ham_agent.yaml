@@ -7,3 +7,4 @@ ham_agent:
     policy: greedy          # greedy: the location net's mean pose | sample: as in training
     glance_timeout: 60.0    # [s wall] per execute_glance call
     seed: 0                 # policy: sample
+    train_dir: ""           # train_ham's checkpoints; empty: $ROS_HOME/ham_agent/models

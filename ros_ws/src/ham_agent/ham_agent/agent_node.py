@@ -12,6 +12,12 @@ ends at the first glance whose top probability reaches it (`ham_eval --stop-when
 the rules offline; `num_glances` 0 runs the node's default rule). A cancel stops after the
 current glance.
 
+The `train_ham` action (haptic_msgs/action/TrainHam) trains a model for one glance count with
+`ham_agent.train.train`, the trainer `ham_train` runs, on a thread of its own (identifications
+go on meanwhile, with the model they had); feedback every FEEDBACK_STEPS steps and at each
+evaluation. The new model is then served for that glance count. A cancel ends the training
+between two steps, its state kept in the checkpoint's `.resume` file (the same goal resumes).
+
 Threads: the execute_glance action client lives on a helper node (with the process's remaps)
 spun by its own executor, so the action's execute callback can wait for glances without
 starving anything (see haptic_common.spinning).
@@ -47,17 +53,18 @@ from haptic_common.spinning import (
     spin_with_helper,
 )
 from haptic_common.zones import PHI_LIMIT
-from haptic_msgs.action import ExecuteGlance, IdentifyObject
+from haptic_msgs.action import ExecuteGlance, IdentifyObject, TrainHam
 from haptic_msgs.msg import ObjectBelief
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 
 from .checkpoint import CheckpointError, load_checkpoint
+from .dataset import DatasetError, load_dataset
 from .lookup import normalise_pressure
-from .model import HAM
-from .paths import default_models_dir
-from .train import model_name
+from .model import HAM, HamConfig
+from .paths import default_dataset_path, default_models_dir
+from .train import ResumeError, TrainConfig, TrainingInterrupted, load_config, model_name, train
 
 R = ExecuteGlance.Result
 FEEDBACK_TIMEOUT = 1.0  # s wall without execute_glance feedback during a goal: server lost
@@ -69,6 +76,14 @@ FIRST_FEEDBACK_TIMEOUT = ACCEPT_TIMEOUT_S
 STALL_GRACE_S = 10.0
 ACCEPT_TRIES = 2  # a lost acceptance (DDS discovery) is asked for again once
 POLL_S = 0.05  # s: how often a waiting glance looks at its result, feedback and deadline
+FEEDBACK_STEPS = 25  # train_ham: feedback every this many steps (and at every evaluation)
+
+
+def default_train_dir() -> Path:
+    """$ROS_HOME/ham_agent/models (ROS_HOME defaults to ~/.ros): writable, unlike an install."""
+    import os
+
+    return Path(os.environ.get("ROS_HOME") or Path.home() / ".ros") / "ham_agent" / "models"
 
 
 class GlanceFailed(RuntimeError):
@@ -88,6 +103,8 @@ class AgentNode(Node):
         self.policy = self.declare_parameter("policy", "greedy").value
         self.glance_timeout = float(self.declare_parameter("glance_timeout", 60.0).value)
         seed = int(self.declare_parameter("seed", 0).value)
+        train_dir = self.declare_parameter("train_dir", "").value
+        self.train_dir = Path(train_dir) if train_dir else default_train_dir()
         if self.policy not in ("greedy", "sample"):
             raise ValueError(f"policy must be greedy or sample, got {self.policy!r}")
         self.gen = torch.Generator().manual_seed(seed)
@@ -101,6 +118,11 @@ class AgentNode(Node):
                                     goal_callback=lambda _g: GoalResponse.ACCEPT,
                                     cancel_callback=lambda _h: CancelResponse.ACCEPT,
                                     callback_group=ReentrantCallbackGroup())
+        self._train_lock = threading.Lock()  # one training at a time
+        self._train_server = ActionServer(self, TrainHam, "train_ham", self._on_train,
+                                          goal_callback=lambda _g: GoalResponse.ACCEPT,
+                                          cancel_callback=lambda _h: CancelResponse.ACCEPT,
+                                          callback_group=ReentrantCallbackGroup())
         have = sorted(p.name for p in self.models_dir.glob("ham_g*.pt"))
         self.get_logger().info(f"identify_object ready; models in {self.models_dir}: "
                                f"{', '.join(have) or 'none'}; policy {self.policy}")
@@ -241,6 +263,68 @@ class AgentNode(Node):
             goal_handle.canceled()
         elif res.success:
             self.get_logger().info(f"{req.zone}: {res.message} ({res.wall_time:.1f} s)")
+            goal_handle.succeed()
+        else:
+            goal_handle.abort()
+        return res
+
+    def _on_train(self, goal_handle) -> TrainHam.Result:
+        req, res = goal_handle.request, TrainHam.Result()
+        if not self._train_lock.acquire(blocking=False):
+            res.message = "busy: a training is running"
+            goal_handle.abort()
+            return res
+        t0 = time.monotonic()
+        try:
+            n = int(req.glances)
+            if not 1 <= n <= 10:
+                raise ValueError(f"glances must be in 1..10, got {n}")
+            cfg = load_config(req.config or None)
+            tc = TrainConfig.from_config(cfg, glances=n, steps=int(req.steps) or None)
+            model_cfg = HamConfig.from_config(cfg)
+            ds_path = Path(req.dataset) if req.dataset else default_dataset_path()
+            ds = load_dataset(ds_path)
+            out_dir = Path(req.output_dir) if req.output_dir else self.train_dir
+            out_dir.mkdir(parents=True, exist_ok=True)
+            out = out_dir / model_name(n, False)
+            self.get_logger().info(f"train_ham: {n} glances, {tc.steps} steps on {ds_path} "
+                                   f"-> {out}")
+
+            def on_step(step: int, stats: dict, running: float, ev: dict | None) -> None:
+                if step % FEEDBACK_STEPS and not (ev and ev["step"] == step) \
+                        and step != tc.steps:
+                    return
+                goal_handle.publish_feedback(TrainHam.Feedback(
+                    step=step, steps=tc.steps, loss=float(stats["loss"]),
+                    train_reward=float(running),
+                    accuracy=float(ev["accuracy"]) if ev else 0.0))
+
+            metrics = train(ds, model_cfg, tc, out, progress=False, on_step=on_step,
+                            stop=lambda: goal_handle.is_cancel_requested)
+            model, meta = load_checkpoint(out)  # what the file holds is what is served
+            self._models[n] = model, meta
+            final = metrics["final"]
+            res.success, res.checkpoint = True, str(out)
+            res.accuracy_by_glance = [float(a) for a in final["accuracy_by_glance"]]
+            res.train_seconds = float(metrics["train_seconds"])
+            res.message = (f"trained {n} glances in {time.monotonic() - t0:.0f} s: accuracy "
+                           f"{final['accuracy'] * 100:.1f} % offline; serving {out}")
+        except TrainingInterrupted as exc:
+            res.message = (f"cancelled at step {exc.step} of {tc.steps}; "
+                           + (f"the state is in {exc.resume}: the same goal resumes from it"
+                              if exc.resume else "nothing to resume"))
+            goal_handle.canceled()
+            return res
+        except (DatasetError, CheckpointError, ResumeError, ValueError, OSError) as exc:
+            res.message = str(exc)
+            self.get_logger().error(f"train_ham: {res.message}")
+        except Exception as exc:  # a bug must still answer the goal with what went wrong
+            res.message = f"internal error: {type(exc).__name__}: {exc}"
+            self.get_logger().error(f"train_ham: {res.message}\n{traceback.format_exc()}")
+        finally:
+            self._train_lock.release()
+        if res.success:
+            self.get_logger().info(f"train_ham: {res.message}")
             goal_handle.succeed()
         else:
             goal_handle.abort()

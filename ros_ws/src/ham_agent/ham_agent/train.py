@@ -377,8 +377,13 @@ def sigint_flag(on_interrupt: Callable[[], None] | None = None) -> Iterator[Call
 
 def train(ds: GlanceDataset, model_cfg: HamConfig, tc: TrainConfig, out: Path | None,
           progress: bool = True, *, restart: bool = False,
-          stop: Callable[[], bool] | None = None) -> dict[str, Any]:
+          stop: Callable[[], bool] | None = None,
+          on_step: Callable[[int, dict[str, float], float, dict | None], None] | None = None
+          ) -> dict[str, Any]:
     """Train one model; write its checkpoint and metrics next to `out` (if given).
+
+    `on_step(step, stats, running_reward, last_evaluation)` is called after every step (the
+    agent's train action publishes its feedback from it).
 
     With `out`, training resumes from `resume_path(out)` if there is one (`restart`
     deletes it first; ResumeError if it is damaged or of other inputs), writes it at every
@@ -435,6 +440,8 @@ def train(ds: GlanceDataset, model_cfg: HamConfig, tc: TrainConfig, out: Path | 
                 if resume is not None and s < tc.steps:
                     _save_resume(resume, fp, trainer, curve, running, train_s,
                                  time.perf_counter() - t0)
+            if on_step is not None:
+                on_step(s, stats, running, curve[-1] if curve else None)
     final = curve[-1]
     metrics = {"policy": "random" if tc.random_policy else "learned", "glances": tc.glances,
                "training": asdict(tc), "model": model_cfg.to_dict(),

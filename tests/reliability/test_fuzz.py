@@ -43,7 +43,7 @@ from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from haptic_bringup.graph_spec import share_dir
 from haptic_common.zones import PHI_LIMIT
-from haptic_msgs.action import ExecuteGlance, IdentifyObject
+from haptic_msgs.action import ExecuteGlance, IdentifyObject, TrainHam
 from haptic_msgs.msg import CartesianTarget, ControllerState, JointImpedanceCommand
 from haptic_msgs.srv import GetDriverInfo, GetSimInfo, PlaceObject
 from hypothesis import HealthCheck, Phase, given, settings
@@ -361,6 +361,7 @@ class GlanceStack:
         self.driver = Driver(g)
         self.glance = g.action_client(ExecuteGlance, "execute_glance", timeout=90)
         self.identify = g.action_client(IdentifyObject, "identify_object", timeout=90)
+        self.train = g.action_client(TrainHam, "train_ham", timeout=90)
         self.target = g.node.create_publisher(CartesianTarget, "target", 10)
         self.target_pose = g.node.create_publisher(PoseStamped, "target_pose", 10)
         g.spin_until(lambda: self.ctrl is not None and self.target.get_subscription_count() > 0
@@ -519,22 +520,62 @@ def bad_identifications(draw, kind: str):
     if kind == "zone":  # an unknown zone, any model
         return kind, IdentifyObject.Goal(zone=draw(unknown(ZONES)),
                                          num_glances=draw(st.integers(0, 10)))
+    if kind == "confidence":  # a stop-when-sure threshold that is no probability
+        return kind, IdentifyObject.Goal(zone=draw(st.sampled_from(ZONES)),
+                                         num_glances=draw(st.integers(1, 10)),
+                                         confidence=draw(st.one_of(
+                                             st.floats(min_value=1.01, max_value=1e30),
+                                             st.floats(min_value=-1e30, max_value=-1e-3),
+                                             st.sampled_from(NONFINITE))))
     return kind, IdentifyObject.Goal(zone=draw(st.sampled_from(ZONES)),
                                      num_glances=draw(st.integers(11, 2**32 - 1)))
+
+
+IDENTIFY_KINDS = ("zone", "glances", "confidence")
+IDENTIFY_WHY = {"zone": "zone", "glances": "checkpoint", "confidence": "confidence"}
 
 
 @fuzz(6)
 @given(data=st.data())
 def test_agent_refuses_bad_goals_without_moving(stack, data) -> None:
     before = stack.driver.position()
-    for kind in ("zone", "glances"):
+    for kind in IDENTIFY_KINDS:
         _, goal = data.draw(bad_identifications(kind), label=kind)
         res, status = stack.g.run_action(stack.identify, goal, timeout=60)
         sent("ham_agent identify_object", kind)
         assert status == GoalStatus.STATUS_ABORTED and not res.success, (kind, goal, res)
-        assert res.message and ("zone" in res.message if kind == "zone"
-                                else "checkpoint" in res.message), (kind, goal, res.message)
+        assert res.message and IDENTIFY_WHY[kind] in res.message, (kind, goal, res.message)
     stack.driver.assert_still(before, "bad identify goals")
+
+
+@st.composite
+def bad_trainings(draw, kind: str):
+    """train_ham goals that must be refused before any training starts: a glance count out of
+    range, or a dataset / config path that names no file (never empty: that is the shipped one)."""
+    missing = st.builds(lambda t: "/nonexistent/" + t, st.text(CHARS, min_size=1, max_size=40))
+    if kind == "glances":
+        return kind, TrainHam.Goal(glances=draw(st.sampled_from([0, 11, 2**32 - 1])),
+                                   dataset=draw(missing))
+    if kind == "dataset":
+        return kind, TrainHam.Goal(glances=draw(st.integers(1, 10)), dataset=draw(missing),
+                                   steps=draw(st.integers(0, 2**32 - 1)))
+    return kind, TrainHam.Goal(glances=draw(st.integers(1, 10)), dataset=draw(missing),
+                               config=draw(missing))
+
+
+TRAIN_KINDS = ("glances", "dataset", "config")
+
+
+@fuzz(4)
+@given(data=st.data())
+def test_agent_refuses_bad_trainings(stack, data) -> None:
+    for kind in TRAIN_KINDS:
+        _, goal = data.draw(bad_trainings(kind), label=kind)
+        res, status = stack.g.run_action(stack.train, goal, timeout=60)
+        sent("ham_agent train_ham", kind)
+        assert status == GoalStatus.STATUS_ABORTED and not res.success and res.message, \
+            (kind, goal, res)
+        assert not res.checkpoint, (kind, goal, res)
 
 
 def test_the_glance_stack_still_works_after_the_fuzzing(stack) -> None:
@@ -544,7 +585,8 @@ def test_the_glance_stack_still_works_after_the_fuzzing(stack) -> None:
                              ("cartesian_impedance_controller target", TARGET_KINDS),
                              ("cartesian_impedance_controller target_pose", POSE_KINDS),
                              ("glance_controller execute_glance", GLANCE_KINDS),
-                             ("ham_agent identify_object", ("zone", "glances"))):
+                             ("ham_agent identify_object", IDENTIFY_KINDS),
+                             ("ham_agent train_ham", TRAIN_KINDS)):
         assert_every_kind_sent(interface, kinds)
     stack.alive()
     g = stack.g

@@ -43,7 +43,7 @@ from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from haptic_bringup.graph_spec import share_dir
 from haptic_common.zones import PHI_LIMIT
-from haptic_msgs.action import ExecuteGlance, IdentifyObject, TrainHam
+from haptic_msgs.action import ExecuteGlance, IdentifyObject, RefineHam, TrainHam
 from haptic_msgs.msg import CartesianTarget, ControllerState, JointImpedanceCommand
 from haptic_msgs.srv import GetDriverInfo, GetSimInfo, PlaceObject
 from hypothesis import HealthCheck, Phase, given, settings
@@ -362,6 +362,7 @@ class GlanceStack:
         self.glance = g.action_client(ExecuteGlance, "execute_glance", timeout=90)
         self.identify = g.action_client(IdentifyObject, "identify_object", timeout=90)
         self.train = g.action_client(TrainHam, "train_ham", timeout=90)
+        self.refine = g.action_client(RefineHam, "refine_ham", timeout=90)
         self.target = g.node.create_publisher(CartesianTarget, "target", 10)
         self.target_pose = g.node.create_publisher(PoseStamped, "target_pose", 10)
         g.spin_until(lambda: self.ctrl is not None and self.target.get_subscription_count() > 0
@@ -566,6 +567,43 @@ def bad_trainings(draw, kind: str):
 TRAIN_KINDS = ("glances", "dataset", "config")
 
 
+@st.composite
+def bad_refinements(draw, kind: str):
+    """refine_ham goals refused before any glance: glance count, budget, jitter, zone."""
+    n = draw(st.integers(1, 10))
+    if kind == "glances":
+        return kind, RefineHam.Goal(zone="zone_1", glances=draw(st.sampled_from([0, 11])),
+                                    budget=draw(st.integers(0, 100)))
+    if kind == "budget":
+        return kind, RefineHam.Goal(zone="zone_1", glances=n, budget=draw(st.integers(0, n - 1)))
+    if kind == "jitter":
+        bad = st.one_of(st.floats(min_value=0.051, max_value=1e300), NEGATIVE)
+        if draw(st.booleans()):
+            return kind, RefineHam.Goal(zone="zone_1", glances=n, budget=n, jitter_xy=draw(bad))
+        return kind, RefineHam.Goal(zone="zone_1", glances=n, budget=n,
+                                    jitter_yaw=draw(st.one_of(st.floats(min_value=3.15,
+                                                                        max_value=1e300),
+                                                              NEGATIVE)))
+    return kind, RefineHam.Goal(zone=draw(unknown(ZONES)), glances=n, budget=n)
+
+
+REFINE_KINDS = ("glances", "budget", "jitter", "zone")
+REFINE_WHY = {"glances": "glances", "budget": "budget", "jitter": "jitter", "zone": "placing"}
+
+
+@fuzz(4)
+@given(data=st.data())
+def test_agent_refuses_bad_refinements_without_moving(stack, data) -> None:
+    before = stack.driver.position()
+    for kind in REFINE_KINDS:
+        _, goal = data.draw(bad_refinements(kind), label=kind)
+        res, status = stack.g.run_action(stack.refine, goal, timeout=60)
+        sent("ham_agent refine_ham", kind)
+        assert status == GoalStatus.STATUS_ABORTED and not res.success, (kind, goal, res)
+        assert REFINE_WHY[kind] in res.message and res.glances_used == 0, (kind, res.message)
+    stack.driver.assert_still(before, "bad refine goals")
+
+
 @fuzz(4)
 @given(data=st.data())
 def test_agent_refuses_bad_trainings(stack, data) -> None:
@@ -586,7 +624,8 @@ def test_the_glance_stack_still_works_after_the_fuzzing(stack) -> None:
                              ("cartesian_impedance_controller target_pose", POSE_KINDS),
                              ("glance_controller execute_glance", GLANCE_KINDS),
                              ("ham_agent identify_object", IDENTIFY_KINDS),
-                             ("ham_agent train_ham", TRAIN_KINDS)):
+                             ("ham_agent train_ham", TRAIN_KINDS),
+                             ("ham_agent refine_ham", REFINE_KINDS)):
         assert_every_kind_sent(interface, kinds)
     stack.alive()
     g = stack.g

@@ -23,6 +23,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "action/ExecuteGlance.action"
   "action/IdentifyObject.action"
   "action/TrainHam.action"
+  "action/RefineHam.action"
   DEPENDENCIES builtin_interfaces std_msgs geometry_msgs sensor_msgs action_msgs
 )
 

@@ -18,6 +18,13 @@ go on meanwhile, with the model they had); feedback every FEEDBACK_STEPS steps a
 evaluation. The new model is then served for that glance count. A cancel ends the training
 between two steps, its state kept in the checkpoint's `.resume` file (the same goal resumes).
 
+The `refine_ham` action (haptic_msgs/action/RefineHam; simulation) goes on training a model
+on live glances (ham_agent.refine: REINFORCE, the training's loss): the node places a random
+object with placement jitter (sim/place_object), runs a sampled-policy episode through
+execute_glance, and updates every `batch` episodes within a budget of glances; greedy
+identifications before and after measure it, checkpoints are written every CHECKPOINT_UPDATES
+updates, and the refined model is served at the end. Training and refinement share one slot.
+
 Threads: the execute_glance action client lives on a helper node (with the process's remaps)
 spun by its own executor, so the action's execute callback can wait for glances without
 starving anything (see haptic_common.spinning).
@@ -53,17 +60,19 @@ from haptic_common.spinning import (
     spin_with_helper,
 )
 from haptic_common.zones import PHI_LIMIT
-from haptic_msgs.action import ExecuteGlance, IdentifyObject, TrainHam
+from haptic_msgs.action import ExecuteGlance, IdentifyObject, RefineHam, TrainHam
 from haptic_msgs.msg import ObjectBelief
+from haptic_msgs.srv import PlaceObject
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 
-from .checkpoint import CheckpointError, load_checkpoint
+from .checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from .dataset import DatasetError, load_dataset
 from .lookup import normalise_pressure
 from .model import HAM, HamConfig
 from .paths import default_dataset_path, default_models_dir
+from .refine import LiveRefiner, RefineConfig
 from .train import ResumeError, TrainConfig, TrainingInterrupted, load_config, model_name, train
 
 R = ExecuteGlance.Result
@@ -77,6 +86,13 @@ STALL_GRACE_S = 10.0
 ACCEPT_TRIES = 2  # a lost acceptance (DDS discovery) is asked for again once
 POLL_S = 0.05  # s: how often a waiting glance looks at its result, feedback and deadline
 FEEDBACK_STEPS = 25  # train_ham: feedback every this many steps (and at every evaluation)
+CHECKPOINT_UPDATES = 10  # refine_ham: a checkpoint every this many updates (and at the end)
+PLACE_TIMEOUT_S = 10.0  # s wall for a sim/place_object answer
+MAX_JITTER_XY = 0.05  # m: refine_ham's placement jitter beyond this could leave the zone
+
+
+class RefineError(RuntimeError):
+    """A refine_ham goal that cannot run (bad values, no simulator to place objects)."""
 
 
 def default_train_dir() -> Path:
@@ -123,6 +139,11 @@ class AgentNode(Node):
                                           goal_callback=lambda _g: GoalResponse.ACCEPT,
                                           cancel_callback=lambda _h: CancelResponse.ACCEPT,
                                           callback_group=ReentrantCallbackGroup())
+        self.place = self.io.create_client(PlaceObject, "sim/place_object")  # io thread
+        self._refine_server = ActionServer(self, RefineHam, "refine_ham", self._on_refine,
+                                           goal_callback=lambda _g: GoalResponse.ACCEPT,
+                                           cancel_callback=lambda _h: CancelResponse.ACCEPT,
+                                           callback_group=ReentrantCallbackGroup())
         have = sorted(p.name for p in self.models_dir.glob("ham_g*.pt"))
         self.get_logger().info(f"identify_object ready; models in {self.models_dir}: "
                                f"{', '.join(have) or 'none'}; policy {self.policy}")
@@ -325,6 +346,137 @@ class AgentNode(Node):
             self._train_lock.release()
         if res.success:
             self.get_logger().info(f"train_ham: {res.message}")
+            goal_handle.succeed()
+        else:
+            goal_handle.abort()
+        return res
+
+    # ------------------------------------------------------------------ refine_ham
+    def _place(self, obj: str, zone: str, dx: float, dy: float, dyaw: float) -> None:
+        fut = self.place.call_async(PlaceObject.Request(object=obj, zone=zone, dx=dx, dy=dy,
+                                                        dyaw=dyaw))
+        if not _wait(fut, PLACE_TIMEOUT_S):
+            raise RefineError(f"sim/place_object did not answer in {PLACE_TIMEOUT_S:g} s")
+        res = fut.result()
+        if not res.success:
+            raise RefineError(f"placing {obj} in {zone} failed: {res.message}")
+
+    def _image(self, zone: str, x: float, phi: float) -> np.ndarray:
+        g = self.run_glance(zone, x, phi)
+        return msg_to_image(g.pressure) if g.outcome == R.SUCCESS else np.zeros((16, 16))
+
+    @torch.inference_mode()
+    def _answer(self, model: HAM, zone: str, n: int) -> int:
+        """A greedy identification with `model` (no belief published): the class index."""
+        state = model.begin(1)
+        for _ in range(n):
+            pose, _, _ = model.next_pose(state, greedy=True)
+            img = self._image(zone, float(pose[0, 0]), float(pose[0, 1]) * PHI_LIMIT)
+            p = normalise_pressure(torch.as_tensor(img, dtype=torch.float32).reshape(1, -1))
+            state = model.step(state, p, pose)
+        return int(state.log_probs.argmax())
+
+    def _on_refine(self, goal_handle) -> RefineHam.Result:
+        import copy
+
+        req, res = goal_handle.request, RefineHam.Result()
+        if not self._train_lock.acquire(blocking=False):
+            res.message = "busy: a training or refinement is running"
+            goal_handle.abort()
+            return res
+        t0 = time.monotonic()
+        cancelled = False
+        try:
+            n, budget = int(req.glances), int(req.budget)
+            jxy, jyaw = float(req.jitter_xy), float(req.jitter_yaw)
+            if not 1 <= n <= 10:
+                raise RefineError(f"glances must be in 1..10, got {n}")
+            if budget < n:
+                raise RefineError(f"budget must cover at least one episode ({n} glances), "
+                                  f"got {budget}")
+            if not (0.0 <= jxy <= MAX_JITTER_XY and 0.0 <= jyaw <= np.pi):
+                raise RefineError(f"jitter must be in [0, {MAX_JITTER_XY}] m and [0, pi] rad, "
+                                  f"got {jxy}, {jyaw}")
+            cfg = RefineConfig(batch=int(req.batch) or 8,
+                               learning_rate=float(req.learning_rate) or 1e-4)
+            if not self.place.wait_for_service(timeout_sec=5.0):
+                raise RefineError("refine_ham places the objects itself: no sim/place_object "
+                                  "(simulation only)")
+            base, meta = self.model(n)
+            model, names = copy.deepcopy(base), [str(o) for o in meta["objects"]]
+            rng = np.random.default_rng(int(req.seed))
+            out_dir = Path(req.output_dir) if req.output_dir else self.train_dir
+            out_dir.mkdir(parents=True, exist_ok=True)
+            out = out_dir / model_name(n, False)
+            refiner = LiveRefiner(model, cfg, seed=int(req.seed))
+            episodes, glances_used, right, running = 0, 0, 0, 0.0
+
+            def feedback(phase: str, accuracy: float = 0.0) -> None:
+                goal_handle.publish_feedback(RefineHam.Feedback(
+                    phase=phase, episodes=episodes, glances_used=glances_used,
+                    updates=refiner.updates, running_reward=running, accuracy=accuracy))
+
+            def place_random(obj: int | None = None) -> int:
+                o = int(rng.integers(len(names))) if obj is None else obj
+                dx, dy = (float(v) for v in rng.uniform(-jxy, jxy, 2))
+                self._place(names[o], req.zone, dx, dy, float(rng.uniform(-jyaw, jyaw)))
+                return o
+
+            def evaluate(phase: str) -> float:
+                hits = total = 0
+                for _ in range(int(req.eval_presentations)):
+                    for o in range(len(names)):
+                        place_random(o)
+                        hits += int(self._answer(model, req.zone, n) == o)
+                        total += 1
+                        feedback(phase, hits / total)
+                return hits / total if total else float("nan")
+
+            res.accuracy_before = evaluate("eval_before")
+            meta_out = {**meta, "refined": {"zone": req.zone, "budget": budget,
+                                            "jitter_xy": jxy, "jitter_yaw": jyaw,
+                                            "batch": cfg.batch, "lr": cfg.learning_rate,
+                                            "seed": int(req.seed),
+                                            "accuracy_before": res.accuracy_before}}
+            while glances_used + n <= budget:
+                if goal_handle.is_cancel_requested:
+                    cancelled = True
+                    break
+                o = place_random()
+                ep, ok = refiner.episode(lambda x, phi: self._image(req.zone, x, phi), o, n)
+                episodes, glances_used, right = episodes + 1, glances_used + n, right + ok
+                running = float(ok) if episodes == 1 else 0.9 * running + 0.1 * float(ok)
+                if refiner.add(ep, o) is not None and refiner.updates % CHECKPOINT_UPDATES == 0:
+                    save_checkpoint(out, model, {**meta_out, "updates": refiner.updates})
+                feedback("refine")
+            res.episodes, res.glances_used, res.updates = episodes, glances_used, refiner.updates
+            res.train_accuracy = right / episodes if episodes else 0.0
+            if cancelled:
+                res.message = (f"cancelled after {episodes} episodes ({refiner.updates} "
+                               "updates)" + (f"; last checkpoint {out}" if out.is_file()
+                                             and refiner.updates >= CHECKPOINT_UPDATES else ""))
+            else:
+                res.accuracy_after = evaluate("eval_after")
+                meta_out["refined"]["accuracy_after"] = res.accuracy_after
+                save_checkpoint(out, model, {**meta_out, "updates": refiner.updates})
+                self._models[n] = load_checkpoint(out)  # served as the file holds it
+                res.success, res.checkpoint = True, str(out)
+                res.message = (f"refined {n} glances with {glances_used} live glances "
+                               f"({episodes} episodes, {refiner.updates} updates) in "
+                               f"{time.monotonic() - t0:.0f} s: accuracy {res.accuracy_before:.3f}"
+                               f" -> {res.accuracy_after:.3f}; serving {out}")
+        except (RefineError, GlanceFailed, CheckpointError, ValueError, OSError) as exc:
+            res.message = str(exc)
+            self.get_logger().error(f"refine_ham: {res.message}")
+        except Exception as exc:  # a bug must still answer the goal with what went wrong
+            res.message = f"internal error: {type(exc).__name__}: {exc}"
+            self.get_logger().error(f"refine_ham: {res.message}\n{traceback.format_exc()}")
+        finally:
+            self._train_lock.release()
+        if cancelled:
+            goal_handle.canceled()
+        elif res.success:
+            self.get_logger().info(f"refine_ham: {res.message}")
             goal_handle.succeed()
         else:
             goal_handle.abort()

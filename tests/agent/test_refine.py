@@ -1,0 +1,104 @@
+"""Issue 12: online refinement. The REINFORCE core on live-style episodes (no ROS: the glances
+come from a synthetic dataset's lookup), and the agent's `refine_ham` action through the real
+graph (sim + controllers + glance controller + ham_agent as processes)."""
+
+from __future__ import annotations
+
+import copy
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from action_msgs.msg import GoalStatus
+from ham_agent.checkpoint import load_checkpoint
+from ham_agent.dataset import load_dataset
+from ham_agent.lookup import GlanceTable
+from ham_agent.model import HamConfig
+from ham_agent.paths import default_models_dir
+from ham_agent.refine import LiveRefiner, RefineConfig
+from ham_agent.synthetic import make_synthetic
+from ham_agent.train import TrainConfig, train
+from haptic_bringup.graph_spec import share_dir
+from haptic_common.zones import PHI_LIMIT
+from haptic_msgs.action import RefineHam
+
+
+def test_refiner_updates_every_batch_and_learns_on_live_style_episodes(tmp_path: Path) -> None:
+    ds = load_dataset(make_synthetic(tmp_path / "syn.h5"))
+    table = GlanceTable(ds)
+    model = train(ds, HamConfig(), TrainConfig(glances=2, steps=60, eval_every=60,
+                                               eval_batches=2), None, progress=False)["model_obj"]
+    before = copy.deepcopy(model.state_dict())
+    refiner = LiveRefiner(model, RefineConfig(batch=4, learning_rate=1e-3), seed=1)
+    rng = np.random.default_rng(0)
+    seen: list[tuple[float, float]] = []
+
+    def glance_on(label: int):
+        def glance(x: float, phi: float) -> np.ndarray:  # the robot, here the dataset
+            assert -1 <= x <= 1 and abs(phi) <= PHI_LIMIT + 1e-9
+            seen.append((x, phi))
+            pose = torch.tensor([[x, phi / PHI_LIMIT]], dtype=torch.float32)
+            return table(torch.tensor([label]), pose[:, 0], pose[:, 1]).numpy()[0]
+        return glance
+
+    updates = []
+    for _ in range(12):
+        label = int(rng.integers(4))
+        ep, _ = refiner.episode(glance_on(label), label, glances=2)
+        assert ep.log_pi.shape == (1, 2) and ep.log_pi.requires_grad
+        updates.append(refiner.add(ep, label) is not None)
+    assert updates == [False, False, False, True] * 3 and refiner.updates == 3
+    assert len(seen) == 24 and len(set(seen)) > 12  # sampled poses, not one repeated
+    after = model.state_dict()
+    for part in ("location", "classifier", "baseline", "core"):  # REINFORCE, NLL, MSE
+        assert any(not torch.equal(before[k], after[k]) for k in after if k.startswith(part)), \
+            part
+    for bad in ({"batch": 0}, {"learning_rate": 0.0}, {"learning_rate": math.nan},
+                {"reinforce_weight": -1.0}):
+        with pytest.raises(ValueError):
+            RefineConfig(**bad)
+
+
+@pytest.fixture
+def agent(ros_graph, tmp_path: Path):
+    g = ros_graph
+    g.start_glance_stack()
+    g.start("ham_agent", "ham_agent", "ham_agent_node",
+            params=[share_dir("ham_agent") / "config/ham_agent.yaml"],
+            parameters={"train_dir": str(tmp_path / "refined")})
+    return g
+
+
+def test_refine_action_runs_live_episodes_and_serves_the_refined_model(agent,
+                                                                      tmp_path: Path) -> None:
+    g = agent
+    refine = g.action_client(RefineHam, "refine_ham", timeout=30)
+    feedback: list = []
+    goal = RefineHam.Goal(zone="zone_1", glances=1, budget=6, batch=3, jitter_xy=0.01,
+                          jitter_yaw=math.radians(5), eval_presentations=1, seed=3,
+                          learning_rate=1e-3)
+    res, status = g.run_action(refine, goal, timeout=400,
+                               feedback=lambda m: feedback.append(m.feedback))
+    assert res.success and status == GoalStatus.STATUS_SUCCEEDED, res.message
+    assert res.episodes == 6 and res.glances_used == 6 and res.updates == 2
+    assert 0 <= res.accuracy_before <= 1 and 0 <= res.accuracy_after <= 1
+    assert res.accuracy_before >= 0.75  # the shipped 1-glance model, live, greedy
+    phases = [f.phase for f in feedback]
+    assert phases == ["eval_before"] * 4 + ["refine"] * 6 + ["eval_after"] * 4, phases
+    ckpt = Path(res.checkpoint)
+    assert ckpt == tmp_path / "refined" / "ham_g01.pt" and ckpt.is_file()
+    refined, meta = load_checkpoint(ckpt)
+    shipped, _ = load_checkpoint(default_models_dir() / "ham_g01.pt")
+    assert meta["refined"]["budget"] == 6 and meta["updates"] == 2
+    assert any(not torch.equal(a, b) for a, b in zip(refined.state_dict().values(),
+                                                     shipped.state_dict().values(), strict=True))
+    for bad, why in ((RefineHam.Goal(zone="zone_1", glances=1, budget=0), "budget"),
+                     (RefineHam.Goal(zone="zone_1", glances=0, budget=10), "glances"),
+                     (RefineHam.Goal(zone="zone_9", glances=1, budget=2), "zone_9"),
+                     (RefineHam.Goal(zone="zone_1", glances=1, budget=2, jitter_xy=0.5),
+                      "jitter")):
+        res, status = g.run_action(refine, bad, timeout=60)
+        assert not res.success and why in res.message, res.message
+        assert status == GoalStatus.STATUS_ABORTED and res.glances_used == 0

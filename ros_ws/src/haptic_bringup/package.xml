@@ -9,6 +9,7 @@
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>haptic_msgs</exec_depend>
+  <exec_depend>haptic_common</exec_depend>
   <exec_depend>haptic_description</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import signal
 import sys
 import threading
@@ -25,6 +26,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 import yaml
+from ham_agent.checkpoint import CheckpointError
 from ham_agent.online_eval import (
     Answer,
     EvalError,
@@ -36,7 +38,6 @@ from ham_agent.online_eval import (
     write_outputs,
 )
 
-OBJECTS = ("cuboid", "prism", "half_cylinder", "house")
 QUICK = {"glances": [1, 2], "trials": 1, "presentations": 1}
 
 
@@ -62,6 +63,26 @@ def parse_noise(text: str) -> dict[str, float]:
         raise EvalError(f"--noise must be a number, an integer and a number, got {text!r}") \
             from exc
     return {"tactile_std": std, "dead_taxels": dead, "gain_std": gain}
+
+
+def model_objects(models: Path | None, glances: list[int]) -> tuple[str, ...]:
+    """The classes the models answer with (each glance count's checkpoint must exist and
+    agree): the objects presented."""
+    from ham_agent.checkpoint import load_checkpoint
+    from ham_agent.paths import default_models_dir
+    from ham_agent.train import model_name
+
+    names: tuple[str, ...] | None = None
+    for g in glances:
+        path = (models or default_models_dir()) / model_name(g, False)
+        _, meta = load_checkpoint(path)
+        mine = tuple(str(o) for o in meta.get("objects", ()))
+        if names is not None and mine != names:
+            raise EvalError(f"{path}: classes {mine} differ from the other models' {names}")
+        names = mine
+    if not names:
+        raise EvalError("the models name no classes (meta 'objects')")
+    return names
 
 
 def write_graph(out: Path, args, world: Path | None) -> Path:
@@ -207,21 +228,22 @@ def run(args) -> int:
         zones = ZoneConfig.load().zones
         if args.zone not in zones:
             raise EvalError(f"unknown zone {args.zone!r} (zones: {', '.join(sorted(zones))})")
-        presentations = plan(OBJECTS, glances, args.trials, args.presentations, args.zone,
+        objects = model_objects(Path(args.models) if args.models else None, glances)
+        presentations = plan(objects, glances, args.trials, args.presentations, args.zone,
                              jitter, args.seed, args.confidence)
         if noise is not None:
             from haptic_sim.noise import SensorNoise  # validates; the sim reads the same
 
             SensorNoise.from_dict(noise)
         done = _load_answers(out, _options(args), presentations)
-    except (EvalError, ValueError, OSError) as exc:
+    except (EvalError, CheckpointError, ValueError, OSError) as exc:
         print(f"ham_online_eval: error: {exc}", file=sys.stderr)
         return 2
     world = write_world(out, noise) if noise is not None else None
     graph = write_graph(out, args, world)
     todo = [p for p in presentations if p.index not in done]
     print(f"ham_online_eval: {len(presentations)} identifications (glances {glances}, "
-          f"{args.trials} trials x {args.presentations} presentations x {len(OBJECTS)} objects) "
+          f"{args.trials} trials x {args.presentations} presentations x {len(objects)} objects) "
           f"in {args.zone}, jitter {jitter}, policy {args.policy}; {len(done)} already in {out}",
           flush=True)
     lock = threading.Lock()
@@ -244,7 +266,7 @@ def run(args) -> int:
     wall = time.monotonic() - t0
     rows = [csv_row(p, done[p.index]) for p in presentations]
     title = (f"{args.zone}, jitter {jitter.dx * 100:g} cm / {jitter.dy * 100:g} cm / "
-             f"{jitter.dyaw * 180 / 3.141592653589793:g} deg, policy {args.policy}"
+             f"{math.degrees(jitter.dyaw):g} deg, policy {args.policy}"
              + (f", noise {args.noise}" if args.noise else ""))
     summary = write_outputs(out, rows, {**_options(args), "wall_s_this_run": round(wall, 1),
                                         "workers": args.workers}, title)

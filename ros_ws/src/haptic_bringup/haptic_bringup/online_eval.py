@@ -46,10 +46,14 @@ def parse_glances(text: str) -> list[int]:
     try:
         if "-" in text:
             a, b = (int(v) for v in text.split("-"))
-            return list(range(a, b + 1))
-        return [int(v) for v in text.split(",")]
+            out = list(range(a, b + 1))
+        else:
+            out = [int(v) for v in text.split(",")]
     except ValueError as exc:
         raise EvalError(f"--glances must be A-B or A,B,..., got {text!r}") from exc
+    if not out or any(not 1 <= g <= 10 for g in out) or len(set(out)) != len(out):
+        raise EvalError(f"glance counts must be distinct, in 1..10, got {out}")
+    return out
 
 
 def parse_noise(text: str) -> dict[str, float]:

@@ -28,11 +28,9 @@ import hashlib
 import json
 import os
 import re
-import signal
 import socket
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -44,6 +42,8 @@ from ham_agent.dataset import (
     merge_parts,
     part_path,
 )
+
+from .workers import StackWorker, run_stacks
 
 VERSION = "ham_agent collect_dataset 1"
 SOURCES = {  # files whose content defines the data (hashed into the metadata)
@@ -82,47 +82,24 @@ def provenance() -> dict:
             "source_sha256": files}
 
 
-class Worker:
-    """One robot stack + one collector in a leased domain."""
+class Worker(StackWorker):
+    """One robot stack + one dataset_collector (its rows) in a leased domain."""
 
     def __init__(self, k: int, rows: list[tuple[int, int]], args, parts: Path) -> None:
-        from .processes import DomainLease, resolve_executable, spawn
+        from .processes import resolve_executable
 
-        self.k, self.rows, self.done = k, rows, 0
-        self.lease = DomainLease()
-        env = {**os.environ, "ROS_DOMAIN_ID": str(self.lease.domain_id),
-               "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "PYTHONUNBUFFERED": "1",
-               "RCUTILS_COLORIZED_OUTPUT": "0"}
-        logs = parts / "logs"
-        logs.mkdir(parents=True, exist_ok=True)
-        self.graph_log = open(logs / f"worker{k}_graph.log", "a")  # noqa: SIM115
-        self.graph = spawn([str(resolve_executable("haptic_bringup", "haptic_launch")),
-                            args.graph], env=env, stdout=self.graph_log)
+        self.rows, self.done = rows, 0
         cmd = [str(resolve_executable("ham_agent", "dataset_collector")), "--parts", str(parts),
                "--rows", ",".join(f"{o}:{i}" for o, i in rows), "--timeout", str(args.timeout)]
         if args.config:
             cmd += ["--config", str(args.config)]
-        self.log_path = logs / f"worker{k}_collector.log"
-        self.proc = spawn(cmd, env=env)
-        self.thread = threading.Thread(target=self._read, daemon=True)
-        self.thread.start()
+        super().__init__(k, args.graph, cmd, parts / "logs")
 
-    def _read(self) -> None:
-        with open(self.log_path, "a") as log:
-            for line in self.proc.stdout:
-                if line.startswith("PROGRESS "):
-                    self.done = int(line.split()[1])
-                else:
-                    log.write(line)
-                    log.flush()
-
-    def stop(self) -> None:
-        from .processes import stop
-
-        stop([self.proc, self.graph], grace_s=5.0)
-        self.thread.join(timeout=2.0)
-        self.graph_log.close()
-        self.lease.release()
+    def on_line(self, line: str) -> bool:
+        if line.startswith("PROGRESS "):
+            self.done = int(line.split()[1])
+            return True
+        return False
 
 
 def parse_shard(text: str) -> tuple[int, int]:
@@ -382,46 +359,15 @@ def _check_complete(files: dict, spec: DatasetSpec, dirs: list[Path], manifests:
 
 
 def _run_workers(todo, n_phi: int, args, workers: int, parts: Path) -> int:
-    from tqdm import tqdm
-
     n = min(workers, len(todo))
     stacks: list[Worker] = []
-    stop_reason: list[str] = []
 
-    def on_signal(signum, _frame) -> None:
-        stop_reason.append(signal.Signals(signum).name)
+    def make(k: int) -> Worker:
+        stacks.append(Worker(k, todo[k::n], args, parts))
+        return stacks[-1]
 
-    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        for k in range(n):
-            stacks.append(Worker(k, todo[k::n], args, parts))
-        bar = tqdm(total=len(todo) * n_phi, unit="glance", smoothing=0.05, dynamic_ncols=True)
-        while not stop_reason:
-            bar.update(sum(w.done for w in stacks) - bar.n)
-            codes = [w.proc.poll() for w in stacks]
-            failed = [w for w, c in zip(stacks, codes, strict=True) if c not in (None, 0)]
-            if failed:
-                w = failed[0]
-                tail = w.log_path.read_text()[-2000:] if w.log_path.exists() else ""
-                bar.close()
-                print(f"collect_dataset: worker {w.k} failed (exit {w.proc.returncode}); "
-                      f"rows on disk are kept, rerun to resume. Log {w.log_path}:\n{tail}",
-                      file=sys.stderr)
-                return 1
-            if all(c == 0 for c in codes):
-                break
-            time.sleep(0.2)
-        bar.close()
-        if stop_reason:
-            print(f"collect_dataset: {stop_reason[0]}: stopped; rerun the same command to "
-                  "resume", file=sys.stderr)
-            return 130
-        return 0
-    finally:
-        for w in stacks:
-            w.stop()
-        for s, h in old.items():
-            signal.signal(s, h)
+    return run_stacks(make, n, len(todo) * n_phi, lambda: sum(w.done for w in stacks),
+                      "collect_dataset", "glance", "rows on disk are kept")
 
 
 def _write(parts, spec: DatasetSpec, out: Path, meta: dict):

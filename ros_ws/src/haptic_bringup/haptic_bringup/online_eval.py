@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import signal
 import sys
 import threading
 import time
@@ -37,6 +36,8 @@ from ham_agent.online_eval import (
     table,
     write_outputs,
 )
+
+from .workers import StackWorker, run_stacks
 
 QUICK = {"glances": [1, 2], "trials": 1, "presentations": 1}
 
@@ -131,51 +132,28 @@ def write_world(out: Path, noise: dict[str, float]) -> Path:
     return path
 
 
-class Worker:
-    """One graph + one online_eval_client in a leased domain; answers arrive on `answers`."""
+class Worker(StackWorker):
+    """One eval graph + one online_eval_client (its presentations) in a leased domain; each
+    answer goes to `on_answer` as it comes."""
 
     def __init__(self, k: int, jobs: list[Presentation], graph: Path, out: Path,
                  on_answer, timeout: float) -> None:
-        from .processes import DomainLease, resolve_executable, spawn
+        from .processes import resolve_executable
 
-        self.k = k
-        self.lease = DomainLease()
-        env = {"ROS_DOMAIN_ID": str(self.lease.domain_id),
-               "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "PYTHONUNBUFFERED": "1",
-               "RCUTILS_COLORIZED_OUTPUT": "0"}
-        import os
-
-        env = {**os.environ, **env}
-        logs = out / "logs"
-        logs.mkdir(parents=True, exist_ok=True)
-        self.graph_log = open(logs / f"worker{k}_graph.log", "a")  # noqa: SIM115
-        self.graph = spawn([str(resolve_executable("haptic_bringup", "haptic_launch")),
-                            str(graph)], env=env, stdout=self.graph_log)
-        jobs_file = logs / f"worker{k}_jobs.json"
-        jobs_file.write_text(json.dumps([asdict(p) for p in jobs]))
-        self.log_path = logs / f"worker{k}_client.log"
-        self.proc = spawn([str(resolve_executable("ham_agent", "online_eval_client")),
-                           "--jobs", str(jobs_file), "--timeout", str(timeout)], env=env)
         self._on_answer = on_answer
-        self.thread = threading.Thread(target=self._read, daemon=True)
-        self.thread.start()
+        jobs_file = out / "logs" / f"worker{k}_jobs.json"
+        jobs_file.parent.mkdir(parents=True, exist_ok=True)
+        jobs_file.write_text(json.dumps([asdict(p) for p in jobs]))
+        super().__init__(k, str(graph), [str(resolve_executable("ham_agent",
+                                                                "online_eval_client")),
+                                         "--jobs", str(jobs_file), "--timeout", str(timeout)],
+                         out / "logs")
 
-    def _read(self) -> None:
-        with open(self.log_path, "a") as log:
-            for line in self.proc.stdout:
-                if line.startswith("RESULT "):
-                    self._on_answer(Answer(**json.loads(line[7:])))
-                else:
-                    log.write(line)
-                    log.flush()
-
-    def stop(self) -> None:
-        from .processes import stop
-
-        stop([self.proc, self.graph], grace_s=5.0)
-        self.thread.join(timeout=2.0)
-        self.graph_log.close()
-        self.lease.release()
+    def on_line(self, line: str) -> bool:
+        if line.startswith("RESULT "):
+            self._on_answer(Answer(**json.loads(line[7:])))
+            return True
+        return False
 
 
 def _options(args) -> dict:
@@ -211,8 +189,6 @@ def _load_answers(out: Path, options: dict, presentations: list[Presentation]
 
 
 def run(args) -> int:
-    from tqdm import tqdm
-
     out = Path(args.out)
     if args.quick:
         args.glances, args.trials, args.presentations = (",".join(map(str, QUICK["glances"])),
@@ -262,7 +238,7 @@ def run(args) -> int:
                 answers_file.flush()
 
         try:
-            code = _run_workers(todo, graph, out, on_answer, args, tqdm, lock, done)
+            code = _run_workers(todo, graph, out, on_answer, args, lock, done)
         finally:
             answers_file.close()
         if code:
@@ -280,55 +256,23 @@ def run(args) -> int:
     return 0
 
 
-def _run_workers(todo, graph: Path, out: Path, on_answer, args, tqdm, lock, done) -> int:
+def _run_workers(todo, graph: Path, out: Path, on_answer, args, lock, done) -> int:
     n = min(args.workers, len(todo))
-    stacks: list[Worker] = []
-    stop_reason: list[str] = []
-
-    def on_signal(signum, _frame) -> None:
-        stop_reason.append(signal.Signals(signum).name)
-
-    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     start = len(done)
-    try:
-        for k in range(n):
-            stacks.append(Worker(k, todo[k::n], graph, out, on_answer, args.timeout))
-        bar = tqdm(total=len(todo), unit="identification", smoothing=0.05, dynamic_ncols=True)
-        while not stop_reason:
-            with lock:
-                bar.update(len(done) - start - bar.n)
-            codes = [w.proc.poll() for w in stacks]
-            failed = [w for w, c in zip(stacks, codes, strict=True) if c not in (None, 0)]
-            if failed:
-                w = failed[0]
-                tail = w.log_path.read_text()[-2000:] if w.log_path.exists() else ""
-                bar.close()
-                print(f"ham_online_eval: worker {w.k} failed (exit {w.proc.returncode}); the "
-                      f"answers so far are kept, rerun to resume. Log {w.log_path}:\n{tail}",
-                      file=sys.stderr)
-                return 1
-            if all(c == 0 for c in codes):
-                for w in stacks:
-                    w.thread.join(timeout=5.0)  # the last RESULT lines
-                break
-            time.sleep(0.2)
-        bar.update(len(done) - start - bar.n)
-        bar.close()
-        if stop_reason:
-            print(f"ham_online_eval: {stop_reason[0]}: stopped; rerun the same command to "
-                  "resume", file=sys.stderr)
-            return 130
-        missing = [p.index for p in todo if p.index not in done]
-        if missing:
-            print(f"ham_online_eval: {len(missing)} presentations got no answer (first "
-                  f"{missing[0]}); rerun to resume", file=sys.stderr)
-            return 1
-        return 0
-    finally:
-        for w in stacks:
-            w.stop()
-        for s, h in old.items():
-            signal.signal(s, h)
+
+    def answered() -> int:
+        with lock:
+            return len(done) - start
+
+    code = run_stacks(lambda k: Worker(k, todo[k::n], graph, out, on_answer, args.timeout), n,
+                      len(todo), answered, "ham_online_eval", "identification",
+                      "the answers so far are kept")
+    missing = [p.index for p in todo if p.index not in done]
+    if code == 0 and missing:
+        print(f"ham_online_eval: {len(missing)} presentations got no answer (first "
+              f"{missing[0]}); rerun to resume", file=sys.stderr)
+        return 1
+    return code
 
 
 def main(argv: list[str] | None = None) -> int:

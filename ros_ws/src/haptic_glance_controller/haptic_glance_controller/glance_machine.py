@@ -86,7 +86,8 @@ DEFAULTS: dict[str, Any] = {
     "pressure_threshold": 0.25,    # normalised: any taxel >= this -> tactile event (0.5 mm, ~2.5 N)
     "max_force": 15.0,             # N: |F - F_free| -> HIGH_FORCE (> the tactile trigger force)
     "housing_force": 5.0,          # N: |F - F_free| before any tactile event -> HIGH_FORCE
-                                   # (housing contact: the pad alone triggers at 2-2.5 N)
+                                   # (housing contact: the pad alone triggers at 2-2.5 N;
+                                   # >= max_force: off)
     "move_deviation_threshold": 0.03,   # m: To Pos / Go Up (free-space lag at 0.25 m/s ~11 mm)
     "probe_deviation_threshold": 0.03,  # m: Go Down (~8 N at the soft ~280 N/m pad stiffness)
     "move_linear_velocity": 0.25,  # m/s: To Pos

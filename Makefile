@@ -48,6 +48,7 @@ models: build
 # Dataset atlas, learning curves and the policy's glance heat map (docs/).
 plots: build
 	$(RUN) dataset_atlas --out docs/dataset_atlas.png
+	$(RUN) dataset_forces --out docs/dataset_forces.png
 	$(RUN) ham_plot --out docs
 
 # The full reliability run (docs/reliability.md): faults injected into every node, every

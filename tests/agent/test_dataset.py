@@ -128,3 +128,25 @@ def test_atlas_renders_every_object(synth: Path, tmp_path: Path) -> None:
     assert main(["--dataset", str(synth), "--out", str(out), "--every", "4"]) == 0
     assert out.read_bytes()[:4] == b"\x89PNG" and out.stat().st_size > 10_000
     assert main(["--dataset", str(tmp_path / "none.h5"), "--out", str(out)]) == 2
+
+
+def test_the_force_map_names_every_glance_over_the_bound(synth: Path, tmp_path: Path) -> None:
+    import dataclasses
+
+    from ham_agent.force_map import force_figures, main, render_forces
+
+    ds = load_dataset(synth)
+    peak = np.full_like(ds.peak_force, 3.0)
+    peak[1, 2, 3], peak[0, 0, 0] = 25.0, 18.5
+    peak[2, 1, 1] = 18.0  # at the bound: not over it
+    figs = force_figures(dataclasses.replace(ds, peak_force=peak), stop=15.0, bound=1.2)
+    assert figs.glances == peak.size and figs.bound == pytest.approx(18.0)
+    assert [(name, x, outcome, p) for name, x, _, outcome, p in figs.over] == [
+        (ds.objects[1], float(ds.x[2]), figs.over[0][3], 25.0),
+        (ds.objects[0], float(ds.x[0]), figs.over[1][3], 18.5)]
+    assert figs.over[0][2] == pytest.approx(ds.phi[3] / math.pi)
+    assert figs.worst == 25.0 and figs.line().startswith(f"2 of {peak.size} glances above 18 N")
+    out = tmp_path / "forces.png"
+    render_forces(dataclasses.replace(ds, peak_force=peak), out)
+    assert out.read_bytes()[:4] == b"\x89PNG" and out.stat().st_size > 10_000
+    assert main(["--dataset", str(tmp_path / "none.h5"), "--out", str(out)]) == 2

@@ -24,6 +24,7 @@ setup(
         "console_scripts": [
             "dataset_collector = ham_agent.collector_node:main",
             "dataset_atlas = ham_agent.atlas:main",
+            "dataset_forces = ham_agent.force_map:main",
             "ham_train = ham_agent.train:main",
             "ham_eval = ham_agent.evaluate:main_eval",
             "ham_plot = ham_agent.evaluate:main_plot",

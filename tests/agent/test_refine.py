@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import copy
 import math
+import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -102,3 +103,26 @@ def test_refine_action_runs_live_episodes_and_serves_the_refined_model(agent,
         res, status = g.run_action(refine, bad, timeout=60)
         assert not res.success and why in res.message, res.message
         assert status == GoalStatus.STATUS_ABORTED and res.glances_used == 0
+    # the same refusal through refine_cli (what `haptic_launch refine` runs), and its own
+    # argument checks
+    from haptic_bringup.processes import resolve_executable
+
+    cli = [str(resolve_executable("ham_agent", "refine_cli"))]
+    out = subprocess.run([*cli, "--zone", "zone_9", "--glances", "1", "--budget", "2",
+                          "--eval", "0"], env=g.env, capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 1 and "zone_9" in out.stderr, (out.stdout, out.stderr)
+    out = subprocess.run([*cli, "--jitter", "0.01"], env=g.env, capture_output=True,
+                         text=True, timeout=60)
+    assert out.returncode == 2 and "DXY_M,DYAW_DEG" in out.stderr, out.stderr
+
+
+def test_the_refine_graph_runs_refine_cli_on_the_whole_stack() -> None:
+    from haptic_bringup.graph_spec import load_graph
+
+    graph = load_graph("refine")
+    names = [n.name for n in graph.nodes]
+    assert names[:4] == ["haptic_sim", "cartesian_impedance_controller", "glance_controller",
+                         "ham_agent"]
+    cli = graph.nodes[-1]
+    assert cli.executable == "refine_cli" and cli.on_exit == "shutdown"

@@ -30,6 +30,7 @@ setup(
             "ham_plot = ham_agent.evaluate:main_plot",
             "ham_agent_node = ham_agent.agent_node:main",
             "identify_cli = ham_agent.identify_cli:main",
+            "refine_cli = ham_agent.refine_cli:main",
             "online_eval_client = ham_agent.online_eval_client:main",
         ],
     },

@@ -41,6 +41,7 @@ class GlanceTable:
         flat = torch.from_numpy(ds.pressure.reshape(*ds.pressure.shape[:3], -1).copy())
         self.table = normalise_pressure(flat.float())  # (O, X, P, 256)
         self.flat = self.table.reshape(-1, self.table.shape[-1])  # (O * X * P, 256), a view
+        self.raw_flat = flat.float().reshape(-1, flat.shape[-1])  # [0, 1]: for augmentation
         self.success = torch.from_numpy(ds.outcome == 0)
         # the same arithmetic as `indices`, on both pose columns at once (`lookup`)
         self._origin = torch.tensor([self.x0, self.p0], dtype=torch.float32)
@@ -67,6 +68,12 @@ class GlanceTable:
     def lookup(self, labels: torch.Tensor, pose: torch.Tensor) -> torch.Tensor:
         """`self(labels, pose[:, 0], pose[:, 1])` in fewer ops (the trainer's sensor): the
         same float32 rounding onto the grid, one gather from the flat table."""
+        return self.flat.index_select(0, self._flat_index(labels, pose))
+
+    def lookup_raw(self, labels: torch.Tensor, pose: torch.Tensor) -> torch.Tensor:
+        """`lookup`'s images before the L1 normalisation (raw pressure in [0, 1])."""
+        return self.raw_flat.index_select(0, self._flat_index(labels, pose))
+
+    def _flat_index(self, labels: torch.Tensor, pose: torch.Tensor) -> torch.Tensor:
         idx = torch.round((pose - self._origin) / self._step).clamp_(self._low, self._top)
-        flat = torch.mv(idx, self._stride).add_(labels, alpha=self.nx * self.np_)
-        return self.flat.index_select(0, flat.long())
+        return torch.mv(idx, self._stride).add_(labels, alpha=self.nx * self.np_).long()

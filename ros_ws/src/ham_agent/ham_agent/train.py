@@ -4,6 +4,7 @@
     ham_train --all                          # 1..10 glances, learned and random-pose policies
     ham_train --glances 4 --random-policy    # the random-pose baseline of the same architecture
     ham_train --glances 2 4 --jobs 2         # several models, in parallel processes
+    ham_train --glances 3 --noise 0.02,4,0.1 --out DIR  # through tactile defects (augment.py)
 
 Every `eval_every` steps the current policy is evaluated on `eval_batches` batches in which
 every object appears equally often (the paper's protocol; poses sampled from the policy, with
@@ -31,6 +32,7 @@ from typing import Any, Protocol
 import torch
 import yaml
 
+from .augment import TactileAugment
 from .checkpoint import (
     CheckpointError,
     atomic_save,
@@ -39,7 +41,7 @@ from .checkpoint import (
     save_checkpoint,
 )
 from .dataset import DatasetError, GlanceDataset, load_dataset
-from .lookup import GlanceTable
+from .lookup import GlanceTable, normalise_pressure
 from .model import GRADIENT_MODES, HAM, MATMUL_DTYPES, HamConfig, ham_loss
 from .paths import default_dataset_path, default_models_dir, share_path
 
@@ -65,6 +67,10 @@ class TrainConfig:
     gradient: str = "last_glance"
     matmul: str = "bfloat16"
     seed: int = 0
+    # tactile augmentation (ham_agent.augment, the simulator's `noise` defects): off at 0
+    noise_tactile_std: float = 0.0
+    noise_dead_taxels: int = 0
+    noise_gain_std: float = 0.0
 
     def __post_init__(self) -> None:
         for f in ("glances", "steps", "batch_size", "lr_decay_steps", "eval_every",
@@ -85,6 +91,11 @@ class TrainConfig:
                              f"got {self.matmul!r}")
         if not (self.lr > 0 and math.isfinite(self.lr)):
             raise ValueError(f"training.lr must be > 0, got {self.lr}")
+        self.augment()  # validates the noise_* fields
+
+    def augment(self) -> TactileAugment:
+        return TactileAugment(self.noise_tactile_std, self.noise_dead_taxels,
+                              self.noise_gain_std)
 
     @classmethod
     def from_config(cls, cfg: Mapping[str, Any], **overrides: Any) -> TrainConfig:
@@ -136,6 +147,7 @@ class Trainer:
         torch.manual_seed(tc.seed)
         self.table, self.tc, self.source = table, tc, source
         self.gen = torch.Generator().manual_seed(tc.seed)
+        self.augment = tc.augment()
         self.model = HAM(model_cfg)
         params = self.model.parameters()
         if tc.optimizer == "sgd":
@@ -147,6 +159,9 @@ class Trainer:
         self.step_count = 0
 
     def sensor(self, labels: torch.Tensor, pose: torch.Tensor) -> torch.Tensor:
+        if self.augment.on:
+            raw = self.augment(self.table.lookup_raw(labels, pose), self.gen)
+            return normalise_pressure(raw)
         return self.table.lookup(labels, pose)
 
     def state_dict(self) -> dict[str, Any]:
@@ -298,8 +313,10 @@ def resume_path(ckpt: Path) -> Path:
 def fingerprint(dataset_sha256: str, model_cfg: HamConfig, tc: TrainConfig) -> dict[str, Any]:
     """What a run's result depends on: a resume file or a finished checkpoint is only used
     by a run with the same fingerprint."""
+    # noise_* fields at 0 (off) are left out: models trained before they existed still match
+    training = {k: v for k, v in asdict(tc).items() if not (k.startswith("noise_") and not v)}
     return {"dataset_sha256": dataset_sha256, "model": model_cfg.to_dict(),
-            "training": asdict(tc), "torch": str(torch.__version__)}
+            "training": training, "torch": str(torch.__version__)}
 
 
 def _differences(old: Any, new: Mapping[str, Any], prefix: str = "") -> list[str]:
@@ -547,8 +564,19 @@ def main(argv: list[str] | None = None) -> int:
                         help="models trained in parallel processes (one CPU thread each)")
     parser.add_argument("--restart", action="store_true",
                         help="discard resume files and retrain finished models: start over")
+    parser.add_argument("--noise", default=None, metavar="TACTILE_STD,DEAD_TAXELS,GAIN_STD",
+                        help="train through these tactile defects (the simulator's world.yaml "
+                             "noise; ham_agent.augment), drawn afresh per glance")
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
+    noise: dict[str, Any] = {}
+    if args.noise is not None:
+        try:
+            std, dead, gain = args.noise.split(",")
+            noise = {"noise_tactile_std": float(std), "noise_dead_taxels": int(dead),
+                     "noise_gain_std": float(gain)}
+        except ValueError:
+            parser.error(f"--noise must be TACTILE_STD,DEAD_TAXELS,GAIN_STD, got {args.noise!r}")
     try:
         cfg = load_config(args.config)
         model_cfg = HamConfig.from_config(cfg)
@@ -557,7 +585,7 @@ def main(argv: list[str] | None = None) -> int:
                 else [(n, args.random_policy) for n in dict.fromkeys(args.glances or [None])])
         tcs = [TrainConfig.from_config(cfg, glances=n, steps=args.steps, seed=args.seed,
                                        random_policy=r, gradient=args.gradient,
-                                       matmul=args.matmul) for n, r in jobs]
+                                       matmul=args.matmul, **noise) for n, r in jobs]
     except (DatasetError, ValueError, OSError) as exc:
         print(f"ham_train: error: {exc}", file=sys.stderr)
         return 2

@@ -1,0 +1,107 @@
+"""`refine_cli`: ask a running ham_agent to refine one of its models on live glances
+(the `refine_ham` action), with a progress bar from its feedback.
+
+    refine_cli --zone zone_2 --glances 3 --budget 2000 --jitter 0.01,5 [--eval 10] [--out DIR]
+
+`haptic_launch refine` runs it in a graph with the simulator, both controllers and the agent.
+Prints the accuracy before and after (greedy identifications, `--eval` per object) and the
+refined checkpoint, which the node serves from then on; exits 1 if the goal fails or is
+refused (the node's message says why), 130 on Ctrl-C (the goal is cancelled: the node keeps
+its last checkpoint).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+
+import rclpy
+from haptic_common.spinning import ActionRejected, run_action
+from haptic_msgs.action import RefineHam
+from rclpy.action import ActionClient
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+
+
+def parse_jitter(text: str) -> tuple[float, float]:
+    """'DXY_M,DYAW_DEG' -> (m, rad)."""
+    try:
+        xy, yaw = (float(v) for v in text.split(","))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"--jitter must be DXY_M,DYAW_DEG, got {text!r}") \
+            from exc
+    if not (math.isfinite(xy) and math.isfinite(yaw) and xy >= 0 and yaw >= 0):
+        raise argparse.ArgumentTypeError(f"--jitter must be finite and >= 0, got {text!r}")
+    return xy, math.radians(yaw)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="refine_cli", description=__doc__.split("\n")[0])
+    parser.add_argument("--zone", default="zone_2")
+    parser.add_argument("--glances", type=int, default=3, help="the model: ham_gNN")
+    parser.add_argument("--budget", type=int, default=2000, help="live glances")
+    parser.add_argument("--jitter", type=parse_jitter, default=(0.01, math.radians(5.0)),
+                        metavar="DXY_M,DYAW_DEG", help="placement jitter (default 0.01,5)")
+    parser.add_argument("--batch", type=int, default=0, help="episodes per update (0: 8)")
+    parser.add_argument("--lr", type=float, default=0.0, help="Adam learning rate (0: 1e-4)")
+    parser.add_argument("--eval", type=int, default=10,
+                        help="greedy identifications per object before and after")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", default="", help="checkpoints (default: the node's train_dir)")
+    parser.add_argument("--timeout", type=float, default=6 * 3600.0, help="s for the goal")
+    args, ros_args = parser.parse_known_args(argv)
+    for name in ("glances", "budget", "batch", "eval", "seed"):
+        if getattr(args, name) < 0:
+            parser.error(f"--{name} must be >= 0")
+    goal = RefineHam.Goal(zone=args.zone, glances=args.glances, budget=args.budget,
+                          jitter_xy=args.jitter[0], jitter_yaw=args.jitter[1],
+                          batch=args.batch, learning_rate=args.lr,
+                          eval_presentations=args.eval, seed=args.seed,
+                          output_dir=args.out)
+    from tqdm import tqdm
+
+    rclpy.init(args=ros_args, signal_handler_options=SignalHandlerOptions.NO)
+    node = Node("refine_cli")
+    bar = tqdm(total=args.budget, unit="glance", desc="refine_ham", dynamic_ncols=True)
+
+    def on_feedback(fb) -> None:
+        bar.n = int(fb.glances_used)
+        post = {"phase": fb.phase, "episodes": fb.episodes, "updates": fb.updates}
+        if fb.phase == "refine":
+            post["reward"] = f"{fb.running_reward:.3f}"
+        else:
+            post["accuracy"] = f"{fb.accuracy:.3f}"
+        bar.set_postfix(post, refresh=False)
+        bar.refresh()
+
+    try:
+        client = ActionClient(node, RefineHam, "refine_ham")
+        if not client.wait_for_server(timeout_sec=30.0):
+            print("refine_cli: the refine_ham action is not available", file=sys.stderr)
+            return 1
+        res, _ = run_action(client, goal, args.timeout, feedback=on_feedback, node=node)
+        bar.close()
+        if not res.success:
+            print(f"refine_cli: {res.message}", file=sys.stderr)
+            return 1
+        print(f"refine_cli: accuracy {res.accuracy_before:.3f} -> {res.accuracy_after:.3f} "
+              f"({args.eval} greedy identifications per object), {res.glances_used} glances, "
+              f"{res.episodes} episodes, {res.updates} updates, training accuracy "
+              f"{res.train_accuracy:.3f}; checkpoint {res.checkpoint}", flush=True)
+    except (TimeoutError, ActionRejected) as exc:
+        bar.close()
+        print(f"refine_cli: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        bar.close()
+        print("refine_cli: interrupted; the goal was cancelled", file=sys.stderr)
+        return 130
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

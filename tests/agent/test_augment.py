@@ -13,7 +13,7 @@ from ham_agent.dataset import load_dataset
 from ham_agent.lookup import GlanceTable
 from ham_agent.model import HamConfig
 from ham_agent.synthetic import make_synthetic
-from ham_agent.train import TrainConfig, Trainer, fingerprint, main
+from ham_agent.train import AUGMENT_FIELDS, TrainConfig, Trainer, fingerprint, main
 
 
 def test_each_defect_does_what_the_simulator_does_and_failed_glances_stay_blank() -> None:
@@ -64,8 +64,7 @@ def test_the_trainer_reads_augmented_glances_and_the_fingerprint_knows(tmp_path:
     # off (the default) leaves the fields out: models trained before them still match
     fp_clean = fingerprint("d", HamConfig(), TrainConfig(glances=2))
     assert not any(k.startswith("noise_") for k in fp_clean["training"])
-    assert set(fp_clean["training"]) == set(asdict(TrainConfig())) - {
-        "noise_tactile_std", "noise_dead_taxels", "noise_gain_std"}
+    assert set(fp_clean["training"]) == set(asdict(TrainConfig())) - set(AUGMENT_FIELDS)
     fp = fingerprint("d", HamConfig(), noisy.tc)["training"]
     assert fp["noise_tactile_std"] == 0.05 and fp["noise_dead_taxels"] == 8
 
@@ -74,3 +73,22 @@ def test_ham_train_refuses_a_malformed_noise_option(capsys) -> None:
     with pytest.raises(SystemExit) as exc:
         main(["--glances", "1", "--noise", "0.1,2"])
     assert exc.value.code == 2 and "--noise must be" in capsys.readouterr().err
+
+
+def test_placement_jitter_shifts_each_episode_once(tmp_path: Path) -> None:
+    ds = load_dataset(make_synthetic(tmp_path / "syn.h5"))
+    table = GlanceTable(ds)
+    tr = Trainer(table, HamConfig(), TrainConfig(glances=2, batch_size=64, jitter_x=0.3))
+    tr.step()  # draws the batch's offsets
+    shift = tr._shift
+    assert shift is not None and shift.shape == (64,) and shift.abs().max() <= 0.3
+    assert shift.std() > 0.05  # per episode, not one for the batch
+    labels = torch.arange(4).repeat(16)
+    for x in (-0.2, 0.4):  # two glances of the same episodes: the same offsets
+        pose = torch.stack((torch.full((64,), x), torch.zeros(64)), dim=1)
+        want = table.lookup(labels, torch.stack((pose[:, 0] + shift, pose[:, 1]), dim=1))
+        assert torch.equal(tr.sensor(labels, pose), want)
+    for bad in (-0.1, 0.6, float("inf")):
+        with pytest.raises(ValueError, match="jitter_x"):
+            TrainConfig(jitter_x=bad)
+    assert "jitter_x" not in fingerprint("d", HamConfig(), TrainConfig())["training"]

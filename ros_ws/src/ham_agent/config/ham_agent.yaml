@@ -2,8 +2,12 @@
 ham_agent:
   ros__parameters:
     models_dir: ""          # empty: the installed ham_agent/models (ham_gNN.pt)
-    default_glances: 8      # identify_object with num_glances = 0 uses this model
-    default_confidence: 0.0 # ... and stops once the top probability reaches this (0 = off)
+    # identify_object with num_glances = 0: this model, stopping once the top probability
+    # reaches default_confidence (0 = all its glances). Chosen by `ham_eval --stop-when-sure`
+    # (offline 99.77 % with 1.71 glances) and measured live (README: 100 % with 1.50 glances
+    # in zone_1; the fixed 8 glances before: 100 % with 8)
+    default_glances: 3
+    default_confidence: 0.99
     policy: greedy          # greedy: the location net's mean pose | sample: as in training
     glance_timeout: 60.0    # [s wall] per execute_glance call
     seed: 0                 # policy: sample

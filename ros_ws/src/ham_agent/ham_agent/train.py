@@ -71,6 +71,10 @@ class TrainConfig:
     noise_tactile_std: float = 0.0
     noise_dead_taxels: int = 0
     noise_gain_std: float = 0.0
+    # placement jitter along the zone's x axis (x units: 0.1 = 1 cm at half_width 0.1 m): each
+    # episode's glances read the grid at x + d, d ~ U(-jitter_x, jitter_x) drawn once per
+    # episode, as if its object lay off-centre
+    jitter_x: float = 0.0
 
     def __post_init__(self) -> None:
         for f in ("glances", "steps", "batch_size", "lr_decay_steps", "eval_every",
@@ -92,6 +96,9 @@ class TrainConfig:
         if not (self.lr > 0 and math.isfinite(self.lr)):
             raise ValueError(f"training.lr must be > 0, got {self.lr}")
         self.augment()  # validates the noise_* fields
+        if not (math.isfinite(self.jitter_x) and 0.0 <= self.jitter_x <= 0.5):
+            raise ValueError(f"training.jitter_x must be in [0, 0.5] (zone x units), got "
+                             f"{self.jitter_x}")
 
     def augment(self) -> TactileAugment:
         return TactileAugment(self.noise_tactile_std, self.noise_dead_taxels,
@@ -148,6 +155,7 @@ class Trainer:
         self.table, self.tc, self.source = table, tc, source
         self.gen = torch.Generator().manual_seed(tc.seed)
         self.augment = tc.augment()
+        self._shift: torch.Tensor | None = None  # this batch's placement offsets (jitter_x)
         self.model = HAM(model_cfg)
         params = self.model.parameters()
         if tc.optimizer == "sgd":
@@ -159,6 +167,8 @@ class Trainer:
         self.step_count = 0
 
     def sensor(self, labels: torch.Tensor, pose: torch.Tensor) -> torch.Tensor:
+        if self._shift is not None:
+            pose = torch.stack((pose[:, 0] + self._shift, pose[:, 1]), dim=1)
         if self.augment.on:
             raw = self.augment(self.table.lookup_raw(labels, pose), self.gen)
             return normalise_pressure(raw)
@@ -190,6 +200,8 @@ class Trainer:
             g["lr"] = self.lr()
         labels = torch.randint(0, self.table.classes, (tc.batch_size,), generator=self.gen)
         sensor = self.sensor
+        if tc.jitter_x:
+            self._shift = (torch.rand(tc.batch_size, generator=self.gen) * 2 - 1) * tc.jitter_x
         if self.source is not None:
             labels, sensor = self.source.begin(labels), self.source
         ep = model.rollout(sensor, labels, tc.glances, random_policy=tc.random_policy,
@@ -310,11 +322,14 @@ def resume_path(ckpt: Path) -> Path:
     return ckpt.with_suffix(".resume")
 
 
+AUGMENT_FIELDS = ("noise_tactile_std", "noise_dead_taxels", "noise_gain_std", "jitter_x")
+
+
 def fingerprint(dataset_sha256: str, model_cfg: HamConfig, tc: TrainConfig) -> dict[str, Any]:
     """What a run's result depends on: a resume file or a finished checkpoint is only used
     by a run with the same fingerprint."""
-    # noise_* fields at 0 (off) are left out: models trained before they existed still match
-    training = {k: v for k, v in asdict(tc).items() if not (k.startswith("noise_") and not v)}
+    # augmentation fields at 0 (off) are left out: models trained before they existed match
+    training = {k: v for k, v in asdict(tc).items() if not (k in AUGMENT_FIELDS and not v)}
     return {"dataset_sha256": dataset_sha256, "model": model_cfg.to_dict(),
             "training": training, "torch": str(torch.__version__)}
 
@@ -567,6 +582,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--noise", default=None, metavar="TACTILE_STD,DEAD_TAXELS,GAIN_STD",
                         help="train through these tactile defects (the simulator's world.yaml "
                              "noise; ham_agent.augment), drawn afresh per glance")
+    parser.add_argument("--jitter-x", type=float, default=None, metavar="X_UNITS",
+                        help="train for objects placed off-centre along the zone's x axis "
+                             "(x units: 0.1 = 1 cm), drawn afresh per glance")
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
     noise: dict[str, Any] = {}
@@ -585,7 +603,8 @@ def main(argv: list[str] | None = None) -> int:
                 else [(n, args.random_policy) for n in dict.fromkeys(args.glances or [None])])
         tcs = [TrainConfig.from_config(cfg, glances=n, steps=args.steps, seed=args.seed,
                                        random_policy=r, gradient=args.gradient,
-                                       matmul=args.matmul, **noise) for n, r in jobs]
+                                       matmul=args.matmul, jitter_x=args.jitter_x, **noise)
+               for n, r in jobs]
     except (DatasetError, ValueError, OSError) as exc:
         print(f"ham_train: error: {exc}", file=sys.stderr)
         return 2

@@ -92,3 +92,5 @@ def test_placement_jitter_shifts_each_episode_once(tmp_path: Path) -> None:
         with pytest.raises(ValueError, match="jitter_x"):
             TrainConfig(jitter_x=bad)
     assert "jitter_x" not in fingerprint("d", HamConfig(), TrainConfig())["training"]
+    with pytest.raises(ValueError, match="episode source"):  # an env serves its own glances
+        Trainer(table, HamConfig(), TrainConfig(jitter_x=0.1), source=object())

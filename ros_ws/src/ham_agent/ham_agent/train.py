@@ -152,6 +152,9 @@ class Trainer:
         # them to zero in the training process (they are far below anything that matters).
         torch.set_flush_denormal(True)
         torch.manual_seed(tc.seed)
+        if source is not None and (tc.jitter_x or tc.augment().on):
+            raise ValueError("training.jitter_x and noise_* apply to the dataset table's "
+                             "glances, not to an episode source's")
         self.table, self.tc, self.source = table, tc, source
         self.gen = torch.Generator().manual_seed(tc.seed)
         self.augment = tc.augment()
@@ -584,7 +587,7 @@ def main(argv: list[str] | None = None) -> int:
                              "noise; ham_agent.augment), drawn afresh per glance")
     parser.add_argument("--jitter-x", type=float, default=None, metavar="X_UNITS",
                         help="train for objects placed off-centre along the zone's x axis "
-                             "(x units: 0.1 = 1 cm), drawn afresh per glance")
+                             "(x units: 0.1 = 1 cm), one offset per episode")
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
     noise: dict[str, Any] = {}

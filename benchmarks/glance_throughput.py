@@ -9,6 +9,9 @@
          ratio shows only the graph's cost
 Same poses on the same objects in both; prints the outcome, peak pad force and sim time per
 glance. ratio = graph glances/s / bare glances/s; ms_per_cycle = wall per 8 ms control cycle.
+Where a glance's sim time goes (bare loop, mean per glance): each phase, and for To Pos and
+Go Up the planned trajectory's duration; the rest is the settle to REACHED (1 mm, 0.01 rad,
+1 cm/s) and, in To Pos, the settle_time before the tare.
 
 Run: .venv/bin/python benchmarks/glance_throughput.py   (needs `make build`)
 """
@@ -59,18 +62,31 @@ def graph_lag() -> int:
 
 
 def bare(glances: list[tuple[str, float, float]], lag: int
-         ) -> tuple[float, list[tuple[str, float, float]]]:
+         ) -> tuple[float, list[tuple[str, float, float]], dict[str, float]]:
     sim = HapticSimulator()
     kin = Kinematics.from_description()
     ctrl = CartesianImpedanceController(kin)
     machine = GlanceMachine(None, sim.config.zones)
-    out = []
+    planned: list[float] = []  # the trajectory duration of every motion the machine sends
+    set_target = ctrl.set_target
+
+    def planning_set_target(*a, **kw) -> float:
+        planned.append(set_target(*a, **kw))
+        return planned[-1]
+
+    ctrl.set_target = planning_set_target
+    out, phases = [], []
     t0 = time.perf_counter()
     for obj, x, phi in glances:
         sim.place_object(obj, ZONE)
+        planned.clear()
         r = run_glance(sim, ctrl, machine, ZONE, x, phi, command_lag=lag)
-        out.append((Outcome(r.result.outcome).name, r.result.peak_force, r.sim_time))
-    return time.perf_counter() - t0, out
+        g = r.result
+        out.append((Outcome(g.outcome).name, g.peak_force, r.sim_time))
+        phases.append((g.to_pos_duration, planned[0], g.go_down_duration, g.go_up_duration,
+                       planned[-1]))
+    keys = ("to_pos_s", "to_pos_planned_s", "go_down_s", "go_up_s", "go_up_planned_s")
+    return time.perf_counter() - t0, out, dict(zip(keys, np.mean(phases, axis=0), strict=True))
 
 
 def _s(d) -> float:
@@ -104,7 +120,7 @@ def main() -> int:
     args = parser.parse_args()
     glances = poses(args.glances)
     lag = graph_lag()
-    t_bare, r_bare = bare(glances, lag)
+    t_bare, r_bare, phase = bare(glances, lag)
     t_graph, r_graph = graph(glances, Path("/tmp/haptic_glance_bench_glance"))
     print(f"{'object':14} {'x':>6} {'phi/pi':>7}  {'graph':>10} {'peak N':>7} {'sim s':>6}  "
           f"{'bare':>10} {'peak N':>7} {'sim s':>6}")
@@ -117,6 +133,7 @@ def main() -> int:
     same = sum(a[0] == b[0] for a, b in zip(r_graph, r_bare, strict=True))
     cycles = sum(s for *_, s in r_graph) / PERIOD
     print(f"command lag {lag} cycle(s) in both (glance graph's lockstep_lag)")
+    print("bare loop, mean per glance: " + ", ".join(f"{k} {v:.2f}" for k, v in phase.items()))
     print(f"RESULT graph_glances_per_s={gps_graph:.3g} bare_glances_per_s={gps_bare:.3g} "
           f"ratio={gps_graph / gps_bare:.3g} glances={len(glances)} lockstep_lag={lag} "
           f"sim_s_per_glance={cycles * PERIOD / len(glances):.3g} "
@@ -125,7 +142,9 @@ def main() -> int:
           f"success={len(ok)} success_bare={len(ok_bare)} same_outcome_as_bare={same} "
           f"peak_force_success_median={np.median(ok) if ok else float('nan'):.3g} "
           f"peak_force_max={max(f for _, f, _ in r_graph):.3g} "
-          f"peak_force_max_bare={max(f for _, f, _ in r_bare):.3g}")
+          f"peak_force_max_bare={max(f for _, f, _ in r_bare):.3g} "
+          f"to_pos_settle_s={phase['to_pos_s'] - phase['to_pos_planned_s']:.3g} "
+          f"go_up_settle_s={phase['go_up_s'] - phase['go_up_planned_s']:.3g}")
     return 0
 
 

@@ -1,16 +1,18 @@
-"""Issue 12 item 5: training with the simulator's tactile defects (ham_agent.augment)."""
+"""Issue 12: training through the simulator's tactile defects and for objects placed a little
+off (ham_agent.augment)."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
-from ham_agent.augment import TactileAugment
+from ham_agent.augment import TactileAugment, yaw_images
 from ham_agent.dataset import load_dataset
-from ham_agent.lookup import GlanceTable
+from ham_agent.lookup import PHI_SCALE, GlanceTable, normalise_pressure
 from ham_agent.model import HamConfig
 from ham_agent.synthetic import make_synthetic
 from ham_agent.train import AUGMENT_FIELDS, TrainConfig, Trainer, fingerprint, main
@@ -94,3 +96,94 @@ def test_placement_jitter_shifts_each_episode_once(tmp_path: Path) -> None:
     assert "jitter_x" not in fingerprint("d", HamConfig(), TrainConfig())["training"]
     with pytest.raises(ValueError, match="episode source"):  # an env serves its own glances
         Trainer(table, HamConfig(), TrainConfig(jitter_x=0.1), source=object())
+
+
+def _line(col: int, value: float = 0.3) -> torch.Tensor:
+    """A contact line along the pad's y axis (rows), as an extruded object's ridge gives."""
+    img = torch.zeros(1, 16, 16)
+    img[0, :, col] = value
+    return img.reshape(1, 256)
+
+
+def test_a_turned_object_shortens_a_tilted_glances_line_but_only_turns_a_level_one() -> None:
+    line, zero = _line(5), torch.zeros(1)
+    assert torch.allclose(yaw_images(line, torch.tensor([0.4]), zero), line, atol=1e-6)
+    yaw = torch.tensor([math.radians(5.0)])
+    level = yaw_images(line, zero, yaw).reshape(16, 16)
+    assert (level > 0.05).sum(dim=1).bool().all()  # still touches along all 16 rows
+    ends = [float(level[r].argmax()) for r in (0, 15)]
+    assert ends[0] != ends[1]  # ... turned: its ends in different columns
+    assert abs(float(level.max()) - 0.3) < 0.05
+    for phi, end in ((0.13 * math.pi, 15), (-0.13 * math.pi, 0)):  # as the sim turns them
+        tilted = yaw_images(line, torch.tensor([phi]), yaw).reshape(16, 16)
+        rows = torch.nonzero(tilted.amax(dim=1) > 0).flatten().tolist()
+        # 3.1 mm gap over the pad at 0.13 pi: a stub of a few rows at one end, pressed on
+        # until its deepest taxel reads as deep as the line did (the tactile event)
+        assert 1 <= len(rows) <= 5 and end in rows, rows
+        assert abs(float(tilted.max()) - 0.3) < 0.05
+        flipped = yaw_images(line, torch.tensor([phi]), -yaw).reshape(16, 16)
+        assert 15 - end in torch.nonzero(flipped.amax(dim=1) > 0).flatten().tolist()
+    blank = torch.zeros(2, 256)  # failed glances stay blank
+    assert torch.equal(yaw_images(blank, torch.zeros(2), torch.full((2,), 0.1)), blank)
+
+
+def test_the_yaw_model_gives_the_simulators_own_turned_glances() -> None:
+    """The model's image against the simulator's, glance by glance, on turned objects."""
+    from haptic_description.kinematics import Kinematics
+    from haptic_glance_controller.glance_machine import GlanceMachine
+    from haptic_glance_controller.impedance_control import CartesianImpedanceController
+    from haptic_glance_controller.plain_loop import run_glance
+    from haptic_sim.simulator import HapticSimulator
+
+    sim = HapticSimulator()
+    ctrl = CartesianImpedanceController(Kinematics.from_description())
+    machine = GlanceMachine(None, sim.config.zones)
+
+    def glance(obj: str, x: float, phi: float, yaw_deg: float) -> torch.Tensor | None:
+        sim.place_object(obj, "zone_2", 0.0, 0.0, math.radians(yaw_deg))
+        r = run_glance(sim, ctrl, machine, "zone_2", x, phi, command_lag=1)
+        return None if r.result.outcome != 0 else torch.from_numpy(
+            r.image.reshape(1, 256).astype(np.float32))
+
+    def cos(a: torch.Tensor, b: torch.Tensor) -> float:
+        a, b = normalise_pressure(a), normalise_pressure(b)
+        return float((a * b).sum() / (a.norm() * b.norm()))
+
+    model, unturned = [], []
+    for obj, x, phin in (("prism", 0.22, 0.44), ("house", 0.22, 0.44), ("cuboid", -0.5, -0.6),
+                         ("half_cylinder", 0.3, 0.8), ("house", -0.4, 0.0)):
+        base = glance(obj, x, phin * PHI_SCALE, 0.0)
+        assert base is not None, (obj, x, phin)
+        for yaw in (-5.0, 5.0):
+            turned = glance(obj, x, phin * PHI_SCALE, yaw)
+            assert turned is not None, (obj, x, phin, yaw)
+            made = yaw_images(base, torch.tensor([phin * PHI_SCALE]),
+                              torch.tensor([math.radians(yaw)]))
+            model.append(cos(made, turned))
+            unturned.append(cos(base, turned))
+    # measured: 0.91 0.83 0.95 0.96 0.63 0.66 0.93 0.93 0.57 0.48 (the last two: the level
+    # pad at the house's ridge, the turned line half off the pad; unturned 0.70 0.58)
+    assert float(np.median(model)) > 0.75 and sum(c > 0.6 for c in model) >= 7, model
+    assert float(np.median(model)) > float(np.median(unturned)) + 0.2, (model, unturned)
+
+
+def test_the_trainer_turns_each_episodes_object_once(tmp_path: Path) -> None:
+    table = GlanceTable(load_dataset(make_synthetic(tmp_path / "syn.h5")))
+    tr = Trainer(table, HamConfig(), TrainConfig(glances=2, batch_size=64, jitter_yaw_deg=5.0))
+    tr.step()
+    yaw = tr._yaw
+    assert yaw is not None and yaw.shape == (64,) and yaw.abs().max() <= math.radians(5.0)
+    assert yaw.std() > math.radians(1.0)  # per episode
+    labels = torch.arange(4).repeat(16)
+    pose = torch.stack((torch.full((64,), 0.1), torch.full((64,), 0.5)), dim=1)
+    want = normalise_pressure(yaw_images(table.lookup_raw(labels, pose),
+                                         pose[:, 1] * PHI_SCALE, yaw))
+    assert torch.equal(tr.sensor(labels, pose), want)
+    assert not torch.equal(want, table.lookup(labels, pose))
+    for bad in (-1.0, 31.0, float("nan")):
+        with pytest.raises(ValueError, match="jitter_yaw_deg"):
+            TrainConfig(jitter_yaw_deg=bad)
+    assert fingerprint("d", HamConfig(), tr.tc)["training"]["jitter_yaw_deg"] == 5.0
+    assert "jitter_yaw_deg" not in fingerprint("d", HamConfig(), TrainConfig())["training"]
+    with pytest.raises(ValueError, match="episode source"):
+        Trainer(table, HamConfig(), TrainConfig(jitter_yaw_deg=5.0), source=object())

@@ -13,7 +13,8 @@ policy:
   resample_tries: 10         # resample: then clip what is still outside
 training:
   glances: 10
-  steps: 5000
+  steps: 10000               # 5000 before the placement augmentation below (1 glance: 5000
+                             # steps 82.8 %, 10000 92.2 % under +-1 cm +-5 deg in the plain loop)
   batch_size: 64
   # The predecessor's SGD (Nesterov 0.9, lr 8e-4) is selectable, but measured here it stayed
   # near chance (0.25-0.66, oscillating) on the synthetic set after 800-1600 steps at lr
@@ -43,3 +44,13 @@ training:
   # weights, LSTM state, gradients and Adam; the final evaluation is float32)
   matmul: bfloat16
   seed: 0
+  # Placement augmentation (ham_agent.augment): a lab places objects by hand, a few mm and
+  # degrees off. Each episode's object lies off-centre along the zone's x axis by
+  # U(-jitter_x, jitter_x) (x units: 0.1 = 1 cm) and is turned by U(-jitter_yaw_deg,
+  # jitter_yaw_deg). Measured in the plain loop on zone_2, +-1 cm +-5 deg placements, 64
+  # glances: the 1-glance model trained without it 62.5 % (yaw alone: 56 %; +-1 cm alone
+  # 100 %), with it 92.2 %; on the unmoved grid 94.8 vs 95.1 %.
+  jitter_x: 0.1
+  jitter_yaw_deg: 5.0
+  # tactile defects (the simulator's noise option; off: 0): noise_tactile_std,
+  # noise_dead_taxels, noise_gain_std (`ham_train --noise`)

@@ -5,6 +5,8 @@
     ham_train --glances 4 --random-policy    # the random-pose baseline of the same architecture
     ham_train --glances 2 4 --jobs 2         # several models, in parallel processes
     ham_train --glances 3 --noise 0.02,4,0.1 --out DIR  # through tactile defects (augment.py)
+    ham_train --glances 1 --jitter-x 0.1 --jitter-yaw 5 --out DIR  # for placements off by
+                                             # +-1 cm along x and +-5 deg (augment.py)
 
 Every `eval_every` steps the current policy is evaluated on `eval_batches` batches in which
 every object appears equally often (the paper's protocol; poses sampled from the policy, with
@@ -32,7 +34,7 @@ from typing import Any, Protocol
 import torch
 import yaml
 
-from .augment import TactileAugment
+from .augment import MAX_YAW_DEG, TactileAugment, yaw_images
 from .checkpoint import (
     CheckpointError,
     atomic_save,
@@ -41,7 +43,7 @@ from .checkpoint import (
     save_checkpoint,
 )
 from .dataset import DatasetError, GlanceDataset, load_dataset
-from .lookup import GlanceTable, normalise_pressure
+from .lookup import PHI_SCALE, GlanceTable, normalise_pressure
 from .model import GRADIENT_MODES, HAM, MATMUL_DTYPES, HamConfig, ham_loss
 from .paths import default_dataset_path, default_models_dir, share_path
 
@@ -75,6 +77,9 @@ class TrainConfig:
     # episode's glances read the grid at x + d, d ~ U(-jitter_x, jitter_x) drawn once per
     # episode, as if its object lay off-centre
     jitter_x: float = 0.0
+    # placement yaw (deg): each episode's object turned by U(-jitter_yaw_deg, jitter_yaw_deg),
+    # its images made from the grid's by ham_agent.augment.yaw_images
+    jitter_yaw_deg: float = 0.0
 
     def __post_init__(self) -> None:
         for f in ("glances", "steps", "batch_size", "lr_decay_steps", "eval_every",
@@ -99,6 +104,10 @@ class TrainConfig:
         if not (math.isfinite(self.jitter_x) and 0.0 <= self.jitter_x <= 0.5):
             raise ValueError(f"training.jitter_x must be in [0, 0.5] (zone x units), got "
                              f"{self.jitter_x}")
+        if not (math.isfinite(self.jitter_yaw_deg)
+                and 0.0 <= self.jitter_yaw_deg <= MAX_YAW_DEG):
+            raise ValueError(f"training.jitter_yaw_deg must be in [0, {MAX_YAW_DEG:g}] deg, "
+                             f"got {self.jitter_yaw_deg}")
 
     def augment(self) -> TactileAugment:
         return TactileAugment(self.noise_tactile_std, self.noise_dead_taxels,
@@ -152,13 +161,15 @@ class Trainer:
         # them to zero in the training process (they are far below anything that matters).
         torch.set_flush_denormal(True)
         torch.manual_seed(tc.seed)
-        if source is not None and (tc.jitter_x or tc.augment().on):
-            raise ValueError("training.jitter_x and noise_* apply to the dataset table's "
+        if source is not None and (tc.jitter_x or tc.jitter_yaw_deg or tc.augment().on):
+            raise ValueError("training.jitter_x, jitter_yaw_deg and noise_* apply to the "
+                             "dataset table's "
                              "glances, not to an episode source's")
         self.table, self.tc, self.source = table, tc, source
         self.gen = torch.Generator().manual_seed(tc.seed)
         self.augment = tc.augment()
         self._shift: torch.Tensor | None = None  # this batch's placement offsets (jitter_x)
+        self._yaw: torch.Tensor | None = None  # and yaws (rad, jitter_yaw_deg)
         self.model = HAM(model_cfg)
         params = self.model.parameters()
         if tc.optimizer == "sgd":
@@ -170,12 +181,17 @@ class Trainer:
         self.step_count = 0
 
     def sensor(self, labels: torch.Tensor, pose: torch.Tensor) -> torch.Tensor:
+        at = pose
         if self._shift is not None:
-            pose = torch.stack((pose[:, 0] + self._shift, pose[:, 1]), dim=1)
+            at = torch.stack((pose[:, 0] + self._shift, pose[:, 1]), dim=1)
+        if not (self.augment.on or self._yaw is not None):
+            return self.table.lookup(labels, at)
+        raw = self.table.lookup_raw(labels, at)
+        if self._yaw is not None:
+            raw = yaw_images(raw, pose[:, 1] * PHI_SCALE, self._yaw)
         if self.augment.on:
-            raw = self.augment(self.table.lookup_raw(labels, pose), self.gen)
-            return normalise_pressure(raw)
-        return self.table.lookup(labels, pose)
+            raw = self.augment(raw, self.gen)
+        return normalise_pressure(raw)
 
     def state_dict(self) -> dict[str, Any]:
         """Everything the next steps depend on: the step (the learning rate is a function of
@@ -205,6 +221,9 @@ class Trainer:
         sensor = self.sensor
         if tc.jitter_x:
             self._shift = (torch.rand(tc.batch_size, generator=self.gen) * 2 - 1) * tc.jitter_x
+        if tc.jitter_yaw_deg:
+            self._yaw = ((torch.rand(tc.batch_size, generator=self.gen) * 2 - 1)
+                         * math.radians(tc.jitter_yaw_deg))
         if self.source is not None:
             labels, sensor = self.source.begin(labels), self.source
         ep = model.rollout(sensor, labels, tc.glances, random_policy=tc.random_policy,
@@ -325,7 +344,8 @@ def resume_path(ckpt: Path) -> Path:
     return ckpt.with_suffix(".resume")
 
 
-AUGMENT_FIELDS = ("noise_tactile_std", "noise_dead_taxels", "noise_gain_std", "jitter_x")
+AUGMENT_FIELDS = ("noise_tactile_std", "noise_dead_taxels", "noise_gain_std", "jitter_x",
+                  "jitter_yaw_deg")
 
 
 def fingerprint(dataset_sha256: str, model_cfg: HamConfig, tc: TrainConfig) -> dict[str, Any]:
@@ -588,6 +608,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--jitter-x", type=float, default=None, metavar="X_UNITS",
                         help="train for objects placed off-centre along the zone's x axis "
                              "(x units: 0.1 = 1 cm), one offset per episode")
+    parser.add_argument("--jitter-yaw", type=float, default=None, metavar="DEG",
+                        help="train for objects turned by up to this yaw (deg), one per "
+                             "episode (ham_agent.augment.yaw_images)")
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
     noise: dict[str, Any] = {}
@@ -606,7 +629,8 @@ def main(argv: list[str] | None = None) -> int:
                 else [(n, args.random_policy) for n in dict.fromkeys(args.glances or [None])])
         tcs = [TrainConfig.from_config(cfg, glances=n, steps=args.steps, seed=args.seed,
                                        random_policy=r, gradient=args.gradient,
-                                       matmul=args.matmul, jitter_x=args.jitter_x, **noise)
+                                       matmul=args.matmul, jitter_x=args.jitter_x,
+                                       jitter_yaw_deg=args.jitter_yaw, **noise)
                for n, r in jobs]
     except (DatasetError, ValueError, OSError) as exc:
         print(f"ham_train: error: {exc}", file=sys.stderr)

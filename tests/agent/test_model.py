@@ -182,7 +182,8 @@ def test_shipped_config_is_valid_and_bad_values_are_rejected() -> None:
     cfg = load_config()
     assert HamConfig.from_config(cfg).core_hidden == 256
     tc = TrainConfig.from_config(cfg)
-    assert (tc.batch_size, tc.steps, tc.lr_decay, tc.lr_decay_steps) == (64, 5000, 0.97, 200)
+    assert (tc.batch_size, tc.steps, tc.lr_decay, tc.lr_decay_steps) == (64, 10000, 0.97, 200)
+    assert (tc.jitter_x, tc.jitter_yaw_deg) == (0.1, 5.0)  # the placement augmentation
     for bad in ({"optimizer": "lbfgs"}, {"lr": -1.0}, {"glances": 0}, {"nope": 1}):
         with pytest.raises(ValueError):
             TrainConfig.from_config({"training": bad})

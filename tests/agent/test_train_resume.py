@@ -170,7 +170,9 @@ def _ctrl_c_when(proc: subprocess.Popen, ready, timeout: float = 180.0) -> tuple
 
 
 # big enough that a Ctrl-C sent once the first resume file is there lands before the end
-SUB = replace(TC, glances=2, steps=100, eval_every=10, eval_batches=1, batch_size=8)
+# with the shipped placement augmentation (ham.yaml): its draws resume bit for bit too
+SUB = replace(TC, glances=2, steps=100, eval_every=10, eval_batches=1, batch_size=8,
+              jitter_x=0.1, jitter_yaw_deg=5.0)
 
 
 @pytest.fixture(scope="module")
@@ -189,7 +191,8 @@ def assert_checkpoint_is(out: Path, ref: dict) -> None:
 
 def _sub_cmd(data: Path, tmp: Path, out: Path, *glances: int, jobs: int = 1) -> list[str]:
     cfg = _config(tmp, batch_size=SUB.batch_size, eval_every=SUB.eval_every,
-                  eval_batches=SUB.eval_batches, seed=SUB.seed)
+                  eval_batches=SUB.eval_batches, seed=SUB.seed, jitter_x=SUB.jitter_x,
+                  jitter_yaw_deg=SUB.jitter_yaw_deg)
     return ["--dataset", str(data), "--config", str(cfg), "--out", str(out), "--steps",
             str(SUB.steps), "--jobs", str(jobs), "--no-progress", "--glances",
             *map(str, glances)]

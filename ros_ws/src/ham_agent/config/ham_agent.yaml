@@ -4,10 +4,11 @@ ham_agent:
     models_dir: ""          # empty: the installed ham_agent/models (ham_gNN.pt)
     # identify_object with num_glances = 0: this model, stopping once the top probability
     # reaches default_confidence (0 = all its glances). Chosen by `ham_eval --stop-when-sure`
-    # (offline 99.77 % with 1.71 glances) and measured live (README: 100 % with 1.50 glances
-    # in zone_1; the fixed 8 glances before: 100 % with 8)
-    default_glances: 3
-    default_confidence: 0.99
+    # on the shipped models: offline 99.66 % with 1.73 glances (the 3-glance model at 0.99,
+    # the rule before the placement augmentation: now 98.75 % with 1.67); measured live in
+    # the README
+    default_glances: 4
+    default_confidence: 0.95
     policy: greedy          # greedy: the location net's mean pose | sample: as in training
     glance_timeout: 60.0    # [s wall] per execute_glance call
     seed: 0                 # policy: sample

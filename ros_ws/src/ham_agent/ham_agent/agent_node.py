@@ -111,8 +111,8 @@ class AgentNode(Node):
         super().__init__("ham_agent")
         models = self.declare_parameter("models_dir", "").value
         self.models_dir = Path(models) if models else default_models_dir()
-        self.default_glances = int(self.declare_parameter("default_glances", 3).value)
-        self.default_confidence = float(self.declare_parameter("default_confidence", 0.99).value)
+        self.default_glances = int(self.declare_parameter("default_glances", 4).value)
+        self.default_confidence = float(self.declare_parameter("default_confidence", 0.95).value)
         if not 0.0 <= self.default_confidence <= 1.0:  # NaN fails too
             raise ValueError(f"default_confidence must be in [0, 1] (0 = off), got "
                              f"{self.default_confidence}")

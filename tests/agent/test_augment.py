@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from ham_agent import augment
 from ham_agent.augment import TactileAugment, yaw_images
 from ham_agent.dataset import load_dataset
 from ham_agent.lookup import PHI_SCALE, GlanceTable, normalise_pressure
@@ -136,6 +137,9 @@ def test_the_yaw_model_gives_the_simulators_own_turned_glances() -> None:
     from haptic_sim.simulator import HapticSimulator
 
     sim = HapticSimulator()
+    tac = sim.config.tactile  # the model's sensor constants are the simulated sensor's
+    assert (tac["rows"], tac["cols"]) == (augment.ROWS, augment.COLS)
+    assert (tac["pitch"], tac["full_scale_depth"]) == (augment.PITCH, augment.FULL_SCALE_DEPTH)
     ctrl = CartesianImpedanceController(Kinematics.from_description())
     machine = GlanceMachine(None, sim.config.zones)
 

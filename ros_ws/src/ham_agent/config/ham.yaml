@@ -48,8 +48,8 @@ training:
   # degrees off. Each episode's object lies off-centre along the zone's x axis by
   # U(-jitter_x, jitter_x) (x units: 0.1 = 1 cm) and is turned by U(-jitter_yaw_deg,
   # jitter_yaw_deg). Measured in the plain loop on zone_2, +-1 cm +-5 deg placements, 64
-  # glances: the 1-glance model trained without it 62.5 % (yaw alone: 56 %; +-1 cm alone
-  # 100 %), with it 92.2 %; on the unmoved grid 94.8 vs 95.1 %.
+  # glances: the 1-glance model trained without it 64.1 % (32 placements turned only: 56 %;
+  # shifted only: 100 %), with it 92.2 %; on the unmoved grid 94.8 vs 95.1 %.
   jitter_x: 0.1
   jitter_yaw_deg: 5.0
   # tactile defects (the simulator's noise option; off: 0): noise_tactile_std,

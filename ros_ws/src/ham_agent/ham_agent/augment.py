@@ -13,15 +13,16 @@ Why a yaw model, not a rotation: every object is an extrusion along the zone's y
 line. Turned by yaw, that line is no longer parallel to the tilt axis: its gap to the pad grows
 along the pad's y by tan(phi) sin(yaw) per metre (3.1 mm over the 8 cm pad at phi = 0.13 pi,
 yaw 5 deg, six times the 0.5 mm tactile trigger), so the pad touches one end first and the
-image is a short stub, not a line. Measured in the plain loop on zone_2: the shipped 1-glance
-model fell from 100 % to 56 % under +-5 deg yaw, and stayed at 100 % under +-1 cm shifts.
+image is a short stub, not a line. Measured in the plain loop on zone_2 (32 placements each):
+the 1-glance model trained without this fell from 100 % to 56 % under +-5 deg yaw, and stayed
+at 100 % under +-1 cm shifts.
 The model here: rotate the image by yaw about the pad centre, then lower each row by the gap
 (pressure = depth / full_scale_depth, world.yaml) and press on until the deepest taxel is as
-deep as before (the tactile event). Against the simulator's own turned glances (60 random
-poses, +-5 deg) the L1-normalised images' cosine similarity is 0.87 median (5th percentile
-0.74), 0.37 for the unturned image; tilted glances 0.89 (unturned 0.36), level ones 0.94
-(unturned 0.90: a level pad only sees the line turn). Nearest-taxel instead of bilinear
-rotation matched worse (tilted 0.67, level 0.87).
+deep as before (the tactile event). Against the simulator's own turned glances (24 random
+poses at -5 and +5 deg) the L1-normalised images' cosine similarity is 0.87 median (5th
+percentile 0.74), 0.37 for the unturned image; on 23 more, tilted glances 0.89 (unturned
+0.36), level ones 0.94 (unturned 0.90: a level pad only sees the line turn). Nearest-taxel
+instead of bilinear rotation matched worse there (tilted 0.67, level 0.87).
 """
 
 from __future__ import annotations
@@ -33,6 +34,8 @@ import torch
 import torch.nn.functional as F
 
 TAXELS = 256
+# The Myrmex as simulated (world.yaml tactile; ham_agent reads no simulator config, so
+# tests/agent/test_augment.py keeps these equal to it)
 ROWS = COLS = 16
 PITCH = 0.005  # m: taxel pitch (world.yaml tactile.pitch)
 FULL_SCALE_DEPTH = 0.002  # m: depth read as pressure 1.0 (world.yaml tactile.full_scale_depth)

@@ -128,26 +128,16 @@ def test_a_turned_object_shortens_a_tilted_glances_line_but_only_turns_a_level_o
     assert torch.equal(yaw_images(blank, torch.zeros(2), torch.full((2,), 0.1)), blank)
 
 
-def test_the_yaw_model_gives_the_simulators_own_turned_glances() -> None:
+def test_the_yaw_model_gives_the_simulators_own_turned_glances(plain_arm) -> None:
     """The model's image against the simulator's, glance by glance, on turned objects."""
-    from haptic_description.kinematics import Kinematics
-    from haptic_glance_controller.glance_machine import GlanceMachine
-    from haptic_glance_controller.impedance_control import CartesianImpedanceController
-    from haptic_glance_controller.plain_loop import run_glance
-    from haptic_sim.simulator import HapticSimulator
-
-    sim = HapticSimulator()
-    tac = sim.config.tactile  # the model's sensor constants are the simulated sensor's
+    tac = plain_arm.sim.config.tactile  # the model's sensor constants are the simulated one's
     assert (tac["rows"], tac["cols"]) == (augment.ROWS, augment.COLS)
     assert (tac["pitch"], tac["full_scale_depth"]) == (augment.PITCH, augment.FULL_SCALE_DEPTH)
-    ctrl = CartesianImpedanceController(Kinematics.from_description())
-    machine = GlanceMachine(None, sim.config.zones)
 
     def glance(obj: str, x: float, phi: float, yaw_deg: float) -> torch.Tensor | None:
-        sim.place_object(obj, "zone_2", 0.0, 0.0, math.radians(yaw_deg))
-        r = run_glance(sim, ctrl, machine, "zone_2", x, phi, command_lag=1)
-        return None if r.result.outcome != 0 else torch.from_numpy(
-            r.image.reshape(1, 256).astype(np.float32))
+        plain_arm.place(obj, "zone_2", dyaw=math.radians(yaw_deg))
+        img = plain_arm.glance("zone_2", x, phi)
+        return None if img is None else torch.from_numpy(img.reshape(1, 256).astype(np.float32))
 
     def cos(a: torch.Tensor, b: torch.Tensor) -> float:
         a, b = normalise_pressure(a), normalise_pressure(b)

@@ -1,8 +1,8 @@
 """Issue 12: the shipped models identify objects placed a little off (+-1 cm, +-5 deg), as a lab
 places them by hand, in the zone they were not trained in.
 
-The glances are real MuJoCo glances in the plain loop (haptic_glance_controller.plain_loop: the
-graph's simulator, controller core and state machine on its command schedule, without ROS), the
+The glances are real MuJoCo glances in the plain loop (conftest's `plain_arm`: the graph's
+simulator, controller core and state machine on its command schedule, without ROS), the
 identification the agent node's greedy loop. Placements are the online evaluation's seeded plan
 (ham_agent.online_eval.plan). `ham_online_eval --zone zone_2 --jitter 0.01,0.01,5` measures the
 same through the graph.
@@ -24,30 +24,14 @@ ZONE = "zone_2"
 JITTER = Jitter.parse("0.01,0.01,5")
 
 
-@pytest.fixture(scope="module")
-def arm():
-    from haptic_description.kinematics import Kinematics
-    from haptic_glance_controller.glance_machine import GlanceMachine
-    from haptic_glance_controller.impedance_control import CartesianImpedanceController
-    from haptic_sim.simulator import HapticSimulator
-
-    sim = HapticSimulator()
-    return (sim, CartesianImpedanceController(Kinematics.from_description()),
-            GlanceMachine(None, sim.config.zones))
-
-
 def _identify(arm, model, objects: list[str], glances: int, p) -> str:
-    from haptic_glance_controller.plain_loop import run_glance
-
-    sim, ctrl, machine = arm
-    sim.place_object(p.obj, p.zone, p.dx, p.dy, p.dyaw)
+    arm.place(p.obj, p.zone, p.dx, p.dy, p.dyaw)
     with torch.inference_mode():
         state = model.begin(1)
         for _ in range(glances):
             pose, _, _ = model.next_pose(state, greedy=True)
-            r = run_glance(sim, ctrl, machine, p.zone, float(pose[0, 0]),
-                           float(pose[0, 1]) * PHI_SCALE, command_lag=1)
-            img = r.image if r.result.outcome == 0 else np.zeros((16, 16))
+            img = arm.glance(p.zone, float(pose[0, 0]), float(pose[0, 1]) * PHI_SCALE)
+            img = np.zeros((16, 16)) if img is None else img
             state = model.step(state, normalise_pressure(
                 torch.as_tensor(img, dtype=torch.float32).reshape(1, -1)), pose)
     return objects[int(state.log_probs.argmax())]
@@ -55,14 +39,14 @@ def _identify(arm, model, objects: list[str], glances: int, p) -> str:
 
 @pytest.mark.parametrize(("glances", "presentations", "least"), [(1, 8, 27), (3, 4, 16)])
 def test_the_shipped_models_identify_objects_placed_off_in_the_other_zone(
-        arm, glances: int, presentations: int, least: int) -> None:
+        plain_arm, glances: int, presentations: int, least: int) -> None:
     model, meta = load_checkpoint(default_models_dir() / f"ham_g{glances:02d}.pt")
     objects = list(meta["objects"])
     placements = plan(objects, [glances], 1, presentations, ZONE, JITTER, seed=glances)
     assert max(abs(p.dyaw) for p in placements) > math.radians(4)  # the yaw is in the test
     confusion = np.zeros((4, 4), int)
     for p in placements:
-        confusion[objects.index(p.obj), objects.index(_identify(arm, model, objects,
+        confusion[objects.index(p.obj), objects.index(_identify(plain_arm, model, objects,
                                                                   glances, p))] += 1
     right = int(np.trace(confusion))
     print(f"{glances} glance(s), {ZONE}, +-1 cm +-5 deg: {right}/{len(placements)} right\n"

@@ -163,8 +163,7 @@ class Trainer:
         torch.manual_seed(tc.seed)
         if source is not None and (tc.jitter_x or tc.jitter_yaw_deg or tc.augment().on):
             raise ValueError("training.jitter_x, jitter_yaw_deg and noise_* apply to the "
-                             "dataset table's "
-                             "glances, not to an episode source's")
+                             "dataset table's glances, not to an episode source's")
         self.table, self.tc, self.source = table, tc, source
         self.gen = torch.Generator().manual_seed(tc.seed)
         self.augment = tc.augment()

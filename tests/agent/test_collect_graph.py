@@ -96,9 +96,11 @@ def test_sweep_through_the_graph_survives_kill_and_interrupt(tmp_path: Path) -> 
     assert (ds.pressure[0, :, 1].max(axis=(-1, -2)) >= 0.25).all()
     assert (ds.pressure[ds.outcome != 0] == 0).all()
     # each entry is its own glance: distinct poses, sim time moving forward within a row
-    # (failed ones too: the pose and wrench of the stop)
+    # (failed ones too: the pose and wrench of the stop). The whole pose, orientation too: the
+    # pad turns about its centre, so the +phi and -phi glances at one x may stop with the
+    # centre at the same place to 0.1 mm (a fresh-clone CI run met exactly that)
     poses = ds.sensor_pose[0].reshape(-1, 7)
-    assert len({tuple(np.round(p[:3], 4)) for p in poses}) == 9
+    assert len({tuple(np.round(p, 4)) for p in poses}) == 9
     assert (np.abs(poses[:, 2] - 0.8) < 0.03).all()  # the pad at the cuboid's top (5 cm)
     assert (np.linalg.norm(ds.wrench[0].reshape(-1, 6)[:, :3], axis=1) > 0).all()
     assert (np.diff(ds.sim_time[0], axis=-1) > 0).all()

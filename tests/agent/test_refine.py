@@ -15,7 +15,7 @@ import torch
 from action_msgs.msg import GoalStatus
 from ham_agent.checkpoint import load_checkpoint
 from ham_agent.dataset import load_dataset
-from ham_agent.lookup import GlanceTable
+from ham_agent.lookup import GlanceTable, normalise_pressure
 from ham_agent.model import HamConfig
 from ham_agent.paths import default_models_dir
 from ham_agent.refine import LiveRefiner, RefineConfig
@@ -24,6 +24,20 @@ from ham_agent.train import TrainConfig, train
 from haptic_bringup.graph_spec import share_dir
 from haptic_common.zones import PHI_LIMIT
 from haptic_msgs.action import RefineHam
+
+
+def _robot(table: GlanceTable, feels_like: tuple[int, ...] = (0, 1, 2, 3),
+           seen: list | None = None):
+    """label -> a glance function: the dataset's image of object `feels_like[label]`."""
+    def glance_on(label: int):
+        def glance(x: float, phi: float) -> np.ndarray:
+            assert -1 <= x <= 1 and abs(phi) <= PHI_LIMIT + 1e-9
+            if seen is not None:
+                seen.append((x, phi))
+            pose = torch.tensor([[x, phi / PHI_LIMIT]], dtype=torch.float32)
+            return table(torch.tensor([feels_like[label]]), pose[:, 0], pose[:, 1]).numpy()[0]
+        return glance
+    return glance_on
 
 
 def test_refiner_updates_every_batch_and_learns_on_live_style_episodes(tmp_path: Path) -> None:
@@ -36,13 +50,7 @@ def test_refiner_updates_every_batch_and_learns_on_live_style_episodes(tmp_path:
     rng = np.random.default_rng(0)
     seen: list[tuple[float, float]] = []
 
-    def glance_on(label: int):
-        def glance(x: float, phi: float) -> np.ndarray:  # the robot, here the dataset
-            assert -1 <= x <= 1 and abs(phi) <= PHI_LIMIT + 1e-9
-            seen.append((x, phi))
-            pose = torch.tensor([[x, phi / PHI_LIMIT]], dtype=torch.float32)
-            return table(torch.tensor([label]), pose[:, 0], pose[:, 1]).numpy()[0]
-        return glance
+    glance_on = _robot(table, seen=seen)  # the robot, here the dataset
 
     updates = []
     for _ in range(12):
@@ -60,6 +68,49 @@ def test_refiner_updates_every_batch_and_learns_on_live_style_episodes(tmp_path:
                 {"reinforce_weight": -1.0}):
         with pytest.raises(ValueError):
             RefineConfig(**bad)
+
+
+EPISODES = 800  # 400 gave 0.84, 800 1.0
+
+
+def _live_accuracy(model, glance_on, episodes: int, seed: int) -> float:
+    """Greedy identifications through `glance_on` (the refinement's own robot)."""
+    rng, right = np.random.default_rng(seed), 0
+    with torch.inference_mode():
+        for _ in range(episodes):
+            label = int(rng.integers(4))
+            state = model.begin(1)
+            pose, _, _ = model.next_pose(state, greedy=True)
+            img = glance_on(label)(float(pose[0, 0]), float(pose[0, 1]) * PHI_LIMIT)
+            state = model.step(state, normalise_pressure(
+                torch.as_tensor(img, dtype=torch.float32).reshape(1, -1)), pose)
+            right += int(state.log_probs.argmax()) == label
+    return right / episodes
+
+
+def test_refinement_learns_what_the_robot_feels_where_the_dataset_differs(
+        tmp_path: Path) -> None:
+    """A robot whose glances differ from the dataset (here each object feels like another one
+    of the dataset: a permutation). The dataset-trained model is fooled; refinement on the
+    robot's own glances, at the default settings, learns what the robot feels (at the old
+    learning rate, 1e-4, the same 800 glances gave 0.58)."""
+    ds = load_dataset(make_synthetic(tmp_path / "syn.h5"))
+    table = GlanceTable(ds)
+    model = train(ds, HamConfig(), TrainConfig(glances=1, steps=300, eval_every=300,
+                                               eval_batches=2), None, progress=False)["model_obj"]
+
+    glance_on = _robot(table, feels_like=(1, 2, 3, 0))
+    assert _live_accuracy(model, _robot(table), 64, seed=9) >= 0.8  # the dataset's robot
+    assert _live_accuracy(model, glance_on, 64, seed=9) <= 0.3  # fooled by the permutation
+    refiner = LiveRefiner(model, RefineConfig(), seed=2)
+    rng = np.random.default_rng(1)
+    for _ in range(EPISODES):
+        label = int(rng.integers(4))
+        ep, _ = refiner.episode(glance_on(label), label, glances=1)
+        refiner.add(ep, label)
+    after = _live_accuracy(model, glance_on, 64, seed=9)
+    print(f"live accuracy after {EPISODES} glances: {after:.3f}")
+    assert after >= 0.9
 
 
 @pytest.fixture

@@ -398,7 +398,7 @@ class AgentNode(Node):
                 raise RefineError(f"jitter must be in [0, {MAX_JITTER_XY}] m and [0, pi] rad, "
                                   f"got {jxy}, {jyaw}")
             cfg = RefineConfig(batch=int(req.batch) or 8,
-                               learning_rate=float(req.learning_rate) or 1e-4)
+                               learning_rate=float(req.learning_rate) or RefineConfig.learning_rate)
             if not self.place.wait_for_service(timeout_sec=5.0):
                 raise RefineError("refine_ham places the objects itself: no sim/place_object "
                                   "(simulation only)")

@@ -44,7 +44,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--jitter", type=parse_jitter, default=(0.01, math.radians(5.0)),
                         metavar="DXY_M,DYAW_DEG", help="placement jitter (default 0.01,5)")
     parser.add_argument("--batch", type=int, default=0, help="episodes per update (0: 8)")
-    parser.add_argument("--lr", type=float, default=0.0, help="Adam learning rate (0: 1e-4)")
+    parser.add_argument("--lr", type=float, default=0.0, help="Adam learning rate (0: 1e-3)")
     parser.add_argument("--eval", type=int, default=10,
                         help="greedy identifications per object before and after")
     parser.add_argument("--seed", type=int, default=0)

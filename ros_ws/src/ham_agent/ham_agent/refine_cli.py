@@ -85,8 +85,10 @@ def main(argv: list[str] | None = None) -> int:
         if not res.success:
             print(f"refine_cli: {res.message}", file=sys.stderr)
             return 1
-        print(f"refine_cli: accuracy {res.accuracy_before:.3f} -> {res.accuracy_after:.3f} "
-              f"({args.eval} greedy identifications per object), {res.glances_used} glances, "
+        measured = (f"accuracy {res.accuracy_before:.3f} -> {res.accuracy_after:.3f} "
+                    f"({args.eval} greedy identifications per object)" if args.eval
+                    else "accuracy not measured (--eval 0)")
+        print(f"refine_cli: {measured}, {res.glances_used} glances, "
               f"{res.episodes} episodes, {res.updates} updates, training accuracy "
               f"{res.train_accuracy:.3f}; checkpoint {res.checkpoint}", flush=True)
     except (TimeoutError, ActionRejected) as exc:

@@ -70,22 +70,18 @@ def test_refiner_updates_every_batch_and_learns_on_live_style_episodes(tmp_path:
             RefineConfig(**bad)
 
 
-EPISODES = 800  # 400 gave 0.84, 800 1.0
+def _live_accuracy(model, table: GlanceTable, feels_like: tuple[int, ...]) -> float:
+    """64 greedy 1-glance identifications on the robot of `_robot` (batched, the model's own
+    episode API; the images normalised as the refiner normalises the robot's)."""
+    labels = torch.from_numpy(np.random.default_rng(9).integers(4, size=64))
+    robot = torch.tensor(feels_like)
 
+    def sensor(lab: torch.Tensor, pose: torch.Tensor) -> torch.Tensor:
+        return normalise_pressure(table(robot[lab], pose[:, 0], pose[:, 1]))
 
-def _live_accuracy(model, glance_on, episodes: int, seed: int) -> float:
-    """Greedy identifications through `glance_on` (the refinement's own robot)."""
-    rng, right = np.random.default_rng(seed), 0
     with torch.inference_mode():
-        for _ in range(episodes):
-            label = int(rng.integers(4))
-            state = model.begin(1)
-            pose, _, _ = model.next_pose(state, greedy=True)
-            img = glance_on(label)(float(pose[0, 0]), float(pose[0, 1]) * PHI_LIMIT)
-            state = model.step(state, normalise_pressure(
-                torch.as_tensor(img, dtype=torch.float32).reshape(1, -1)), pose)
-            right += int(state.log_probs.argmax()) == label
-    return right / episodes
+        ep = model(sensor, labels, 1, greedy=True)
+    return float((ep.log_probs.argmax(-1) == labels).float().mean())
 
 
 def test_refinement_learns_what_the_robot_feels_where_the_dataset_differs(
@@ -99,17 +95,18 @@ def test_refinement_learns_what_the_robot_feels_where_the_dataset_differs(
     model = train(ds, HamConfig(), TrainConfig(glances=1, steps=300, eval_every=300,
                                                eval_batches=2), None, progress=False)["model_obj"]
 
-    glance_on = _robot(table, feels_like=(1, 2, 3, 0))
-    assert _live_accuracy(model, _robot(table), 64, seed=9) >= 0.8  # the dataset's robot
-    assert _live_accuracy(model, glance_on, 64, seed=9) <= 0.3  # fooled by the permutation
+    feels_like = (1, 2, 3, 0)
+    assert _live_accuracy(model, table, (0, 1, 2, 3)) >= 0.8  # the dataset's own robot
+    assert _live_accuracy(model, table, feels_like) <= 0.3  # fooled by the permutation
+    glance_on = _robot(table, feels_like)
     refiner = LiveRefiner(model, RefineConfig(), seed=2)
     rng = np.random.default_rng(1)
-    for _ in range(EPISODES):
+    for _ in range(800):  # 400 gave 0.84
         label = int(rng.integers(4))
         ep, _ = refiner.episode(glance_on(label), label, glances=1)
         refiner.add(ep, label)
-    after = _live_accuracy(model, glance_on, 64, seed=9)
-    print(f"live accuracy after {EPISODES} glances: {after:.3f}")
+    after = _live_accuracy(model, table, feels_like)
+    print(f"live accuracy after 800 glances: {after:.3f}")
     assert after >= 0.9
 
 

@@ -28,8 +28,8 @@ Glance = Callable[[float, float], np.ndarray]
 class RefineConfig:
     batch: int = 8  # episodes per update
     # Adam. In 800 live glances (plain loop, zone_2, +-1 cm +-5 deg, the 1-glance model)
-    # 1e-4 moved nothing, 1e-3 gave 90 -> 96.5-97.7 % in three runs; through the graph, two
-    # runs gave 88.4 -> 90.3 and 96.9 % (README, "Online refinement")
+    # 1e-4 moved nothing, 1e-3 gave 90 -> 96.5-97.7 % in three runs; through the graph, three
+    # runs gave 88.4 -> 90.3, 96.9 and 98.1 % (README, "Online refinement")
     learning_rate: float = 1e-3
     reinforce_weight: float = 1.0
     baseline_weight: float = 1.0

@@ -397,7 +397,7 @@ class AgentNode(Node):
             if not (0.0 <= jxy <= MAX_JITTER_XY and 0.0 <= jyaw <= np.pi):
                 raise RefineError(f"jitter must be in [0, {MAX_JITTER_XY}] m and [0, pi] rad, "
                                   f"got {jxy}, {jyaw}")
-            cfg = RefineConfig(batch=int(req.batch) or 8,
+            cfg = RefineConfig(batch=int(req.batch) or RefineConfig.batch,
                                learning_rate=float(req.learning_rate) or RefineConfig.learning_rate)
             if not self.place.wait_for_service(timeout_sec=5.0):
                 raise RefineError("refine_ham places the objects itself: no sim/place_object "

@@ -193,6 +193,25 @@ def test_shipped_config_is_valid_and_bad_values_are_rejected() -> None:
         HamConfig.from_config({"policy": {"std": 0.0}})
 
 
+def test_per_model_keys_apply_to_that_model_only() -> None:
+    cfg = load_config()
+    assert cfg["per_model"] == {"ham_g08": {"seed": 1}}  # the shipped override (ham.yaml)
+    assert TrainConfig.from_config(cfg, glances=8).seed == 1
+    assert TrainConfig.from_config(cfg, glances=8, random_policy=True).seed == 0
+    assert TrainConfig.from_config(cfg, glances=3).seed == 0
+    assert TrainConfig.from_config(cfg, glances=8, seed=4).seed == 4  # the command line wins
+    base = {"training": {"glances": 2}}
+    assert TrainConfig.from_config({**base, "per_model": {"ham_g02": {"lr": 5e-4}}}).lr == 5e-4
+    for bad, match in (({"ham_g11": {"seed": 1}}, "not a model name"),
+                       ({"g08": {"seed": 1}}, "not a model name"),
+                       ({"ham_g08": {"glances": 3}}, "fixed training keys"),
+                       ({"ham_g08": {"nope": 1}}, "unknown or fixed"),
+                       ({"ham_g08": 1}, "must map training keys"),
+                       (["ham_g08"], "must map model names")):
+        with pytest.raises(ValueError, match=match):
+            TrainConfig.from_config({**base, "per_model": bad})
+
+
 def test_learning_rate_schedule(table: GlanceTable) -> None:
     tr = Trainer(table, HamConfig(),
                  TrainConfig(lr=8e-4, lr_decay=0.97, lr_decay_steps=200, lr_min=1e-6))

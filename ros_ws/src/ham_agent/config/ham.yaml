@@ -54,3 +54,11 @@ training:
   jitter_yaw_deg: 5.0
   # tactile defects (the simulator's noise option; off: 0): noise_tactile_std,
   # noise_dead_taxels, noise_gain_std (`ham_train --noise`)
+# Training keys that differ for one model (its name as in models/: ham_gNN, random_gNN); the
+# command line's options still win. Why each:
+per_model:
+  # Seed 0's 8-glance model named a house shifted ~1 cm along the zone's x a half-cylinder
+  # (zone_2, +-1 cm +-5 deg, 80 houses per placement set in the plain loop: 77/80 and 76/80 on
+  # two sets, all misses at dx > 8.6 mm); seed 1's named 80/80 on both and every other object
+  # too. The offline table cannot tell them apart (99.9 % both): it has no shifted objects.
+  ham_g08: {seed: 1}

@@ -22,6 +22,7 @@ import contextlib
 import hashlib
 import json
 import math
+import re
 import signal
 import sys
 import threading
@@ -115,12 +116,42 @@ class TrainConfig:
 
     @classmethod
     def from_config(cls, cfg: Mapping[str, Any], **overrides: Any) -> TrainConfig:
+        """`training`, then the `per_model` keys of the model it names (its glance count and
+        policy), then the `overrides` that are not None (a command line's)."""
+        known = {f.name for f in fields(cls)}
         t = dict(cfg.get("training", {}))
-        extra = set(t) - {f.name for f in fields(cls)}
+        extra = set(t) - known
         if extra:
             raise ValueError(f"unknown training keys {sorted(extra)}")
-        t.update({k: v for k, v in overrides.items() if v is not None})
+        given = {k: v for k, v in overrides.items() if v is not None}
+        per_model = per_model_keys(cfg, known)
+        name = model_name(int(given.get("glances", t.get("glances", cls.glances))),
+                          bool(given.get("random_policy", t.get("random_policy", False))))
+        t.update(per_model.get(name.removesuffix(".pt"), {}))
+        t.update(given)
         return cls(**t)
+
+
+PER_MODEL_NAME = re.compile(r"(ham|random)_g(0[1-9]|10)")
+
+
+def per_model_keys(cfg: Mapping[str, Any], known: set[str]) -> dict[str, dict[str, Any]]:
+    """ham.yaml's `per_model` section, validated: model name (ham_gNN / random_gNN, as in
+    models/) -> the training keys that differ for that model alone."""
+    section = cfg.get("per_model") or {}
+    if not isinstance(section, Mapping):
+        raise ValueError(f"per_model must map model names to training keys, got {section!r}")
+    for name, keys in section.items():
+        if not PER_MODEL_NAME.fullmatch(str(name)):
+            raise ValueError(f"per_model: {name!r} is not a model name (ham_gNN or random_gNN, "
+                             f"NN in 01..10)")
+        if not isinstance(keys, Mapping):
+            raise ValueError(f"per_model.{name} must map training keys to values, got {keys!r}")
+        bad = set(keys) - (known - {"glances", "random_policy"})
+        if bad:
+            raise ValueError(f"per_model.{name}: unknown or fixed training keys {sorted(bad)} "
+                             f"(the name fixes glances and random_policy)")
+    return {str(k): dict(v) for k, v in section.items()}
 
 
 def load_config(path: str | Path | None = None) -> dict[str, Any]:

@@ -1,7 +1,7 @@
 """`refine_cli`: ask a running ham_agent to refine one of its models on live glances
 (the `refine_ham` action), with a progress bar from its feedback.
 
-    refine_cli --zone zone_2 --glances 3 --budget 2000 --jitter 0.01,5 [--eval 10] [--out DIR]
+    refine_cli --zone zone_2 --glances 1 --budget 2000 --jitter 0.01,5 [--eval 10] [--out DIR]
 
 `haptic_launch refine` runs it in a graph with the simulator, both controllers and the agent.
 Prints the accuracy before and after (greedy identifications, `--eval` per object) and the
@@ -39,7 +39,9 @@ def parse_jitter(text: str) -> tuple[float, float]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="refine_cli", description=__doc__.split("\n")[0])
     parser.add_argument("--zone", default="zone_2")
-    parser.add_argument("--glances", type=int, default=3, help="the model: ham_gNN")
+    parser.add_argument("--glances", type=int, default=1,
+                        help="the model: ham_gNN (default 1: the one the other zone's jitter "
+                             "costs most)")
     parser.add_argument("--budget", type=int, default=2000, help="live glances")
     parser.add_argument("--jitter", type=parse_jitter, default=(0.01, math.radians(5.0)),
                         metavar="DXY_M,DYAW_DEG", help="placement jitter (default 0.01,5)")

@@ -1,4 +1,4 @@
-# `haptic_launch refine`: refine the shipped 3-glance HAM on live glances in the other zone,
+# `haptic_launch refine`: refine the shipped 1-glance HAM on live glances in the other zone,
 # objects placed with jitter (the paper's transfer-learning future work; the refine_ham
 # action). The refined checkpoint goes to the agent's train_dir ($ROS_HOME/ham_agent/models);
 # refine_cli prints the greedy accuracy before and after. Other settings: run
@@ -27,5 +27,5 @@ nodes:
   - name: refine_cli
     package: ham_agent
     executable: refine_cli
-    args: [--zone, zone_2, --glances, "3", --budget, "2000", --jitter, "0.01,5", --eval, "10"]
+    args: [--zone, zone_2, --glances, "1", --budget, "2000", --jitter, "0.01,5", --eval, "10"]
     on_exit: shutdown

@@ -60,5 +60,6 @@ per_model:
   # Seed 0's 8-glance model named a house shifted ~1 cm along the zone's x a half-cylinder
   # (zone_2, +-1 cm +-5 deg, 80 houses per placement set in the plain loop: 77/80 and 76/80 on
   # two sets, all misses at dx > 8.6 mm); seed 1's named 80/80 on both and every other object
-  # too. The offline table cannot tell them apart (99.9 % both): it has no shifted objects.
+  # too, and through the graph 320 of 320 where seed 0's named 316 (README, the online table).
+  # The offline table cannot tell them apart (99.9 % both): it has no shifted objects.
   ham_g08: {seed: 1}

@@ -29,8 +29,8 @@ class RefineConfig:
     batch: int = 8  # episodes per update
     # Adam. In 800 live glances (plain loop, zone_2, +-1 cm +-5 deg, the 1-glance model)
     # 1e-4 moved nothing, 1e-3 gave 90 -> 96.5-97.7 % in three runs; through the graph, three
-    # runs gave 88.4 -> 90.3, 96.9 and 98.1 %, and 2000 glances 98.8 % (the 90.3 % run's
-    # seed; README, "Online refinement")
+    # runs gave 88.4 -> 90.3, 96.9 and 98.1 %, and 2000 glances 98.8 and 88.8 % (seeds 0 and
+    # 5; README, "Online refinement": the runs do not agree)
     learning_rate: float = 1e-3
     reinforce_weight: float = 1.0
     baseline_weight: float = 1.0

@@ -16,9 +16,9 @@ from action_msgs.msg import GoalStatus
 from ham_agent.checkpoint import load_checkpoint
 from ham_agent.dataset import load_dataset
 from ham_agent.lookup import GlanceTable, normalise_pressure
-from ham_agent.model import HamConfig
+from ham_agent.model import HAM, HamConfig
 from ham_agent.paths import default_models_dir
-from ham_agent.refine import LiveRefiner, RefineConfig
+from ham_agent.refine import BestSnapshot, LiveRefiner, RefineConfig
 from ham_agent.synthetic import make_synthetic
 from ham_agent.train import TrainConfig, train
 from haptic_bringup.graph_spec import share_dir
@@ -68,6 +68,28 @@ def test_refiner_updates_every_batch_and_learns_on_live_style_episodes(tmp_path:
                 {"reinforce_weight": -1.0}):
         with pytest.raises(ValueError):
             RefineConfig(**bad)
+
+
+def test_best_snapshot_keeps_the_best_scoring_weights_and_gives_ties_to_the_later() -> None:
+    model = HAM(HamConfig())
+    best = BestSnapshot()
+    with pytest.raises(ValueError, match="no snapshot"):
+        best.restore(model)
+    weights = []
+    for updates, score in ((0, 0.75), (25, 0.9), (50, 0.8), (75, 0.9), (100, 0.5)):
+        with torch.no_grad():
+            for p in model.parameters():
+                p.add_(0.01)  # a new point of the run
+        weights.append(copy.deepcopy(model.state_dict()))
+        kept = best.offer(score, updates, model)
+        assert kept == (updates in (0, 25, 75)), updates
+    assert (best.score, best.updates) == (0.9, 75)
+    best.restore(model)  # the run's last point (0.5) replaced by the best (0.9, the later tie)
+    assert all(torch.equal(v, weights[3][k]) for k, v in model.state_dict().items())
+    assert not model.training
+    with pytest.raises(ValueError, match="accuracy"):
+        best.offer(1.5, 125, model)
+    assert best.updates == 75  # a bad score changes nothing
 
 
 def _live_accuracy(model, table: GlanceTable, feels_like: tuple[int, ...]) -> float:
@@ -127,7 +149,7 @@ def test_refine_action_runs_live_episodes_and_serves_the_refined_model(agent,
     feedback: list = []
     goal = RefineHam.Goal(zone="zone_1", glances=1, budget=6, batch=3, jitter_xy=0.01,
                           jitter_yaw=math.radians(5), eval_presentations=1, seed=3,
-                          learning_rate=1e-3)
+                          learning_rate=1e-3, validation_presentations=1, validate_every=1)
     res, status = g.run_action(refine, goal, timeout=400,
                                feedback=lambda m: feedback.append(m.feedback))
     assert res.success and status == GoalStatus.STATUS_SUCCEEDED, res.message
@@ -135,19 +157,37 @@ def test_refine_action_runs_live_episodes_and_serves_the_refined_model(agent,
     assert 0 <= res.accuracy_before <= 1 and 0 <= res.accuracy_after <= 1
     assert res.accuracy_before >= 0.75  # the shipped 1-glance model, live, greedy
     phases = [f.phase for f in feedback]
-    assert phases == ["eval_before"] * 4 + ["refine"] * 6 + ["eval_after"] * 4, phases
+    validate, refine_3 = ["validate"] * 4, ["refine"] * 3
+    assert phases == (["eval_before"] * 4 + validate + refine_3 + validate + refine_3 + validate
+                      + ["eval_after"] * 4), phases
+    assert res.validation_glances == 12  # 4 placements at updates 0, 1 and 2
+    # the served snapshot is the best-scoring of the three (a tie goes to the later)
+    scores = [f.accuracy for f in feedback if f.phase == "validate"][3::4]
+    assert res.validation_accuracy == pytest.approx(max(scores))
+    assert res.served_updates == max(u for u, v in enumerate(scores) if v == max(scores))
     ckpt = Path(res.checkpoint)
     assert ckpt == tmp_path / "refined" / "ham_g01.pt" and ckpt.is_file()
     refined, meta = load_checkpoint(ckpt)
     shipped, _ = load_checkpoint(default_models_dir() / "ham_g01.pt")
-    assert meta["refined"]["budget"] == 6 and meta["updates"] == 2
-    assert any(not torch.equal(a, b) for a, b in zip(refined.state_dict().values(),
-                                                     shipped.state_dict().values(), strict=True))
+    assert meta["refined"]["budget"] == 6 and meta["updates"] == res.served_updates
+    assert meta["refined"]["total_updates"] == 2
+    same = [torch.equal(a, b) for a, b in zip(refined.state_dict().values(),
+                                              shipped.state_dict().values(), strict=True)]
+    assert all(same) if res.served_updates == 0 else not all(same)
+    # without validation: the last point served
+    res, status = g.run_action(refine, RefineHam.Goal(zone="zone_1", glances=1, budget=3,
+                                                      batch=3, seed=4), timeout=200)
+    assert res.success and status == GoalStatus.STATUS_SUCCEEDED, res.message
+    assert (res.updates, res.served_updates, res.validation_glances) == (1, 1, 0)
+    assert load_checkpoint(ckpt)[1]["updates"] == 1
     for bad, why in ((RefineHam.Goal(zone="zone_1", glances=1, budget=0), "budget"),
                      (RefineHam.Goal(zone="zone_1", glances=0, budget=10), "glances"),
                      (RefineHam.Goal(zone="zone_9", glances=1, budget=2), "zone_9"),
                      (RefineHam.Goal(zone="zone_1", glances=1, budget=2, jitter_xy=0.5),
-                      "jitter")):
+                      "jitter"),
+                     (RefineHam.Goal(zone="zone_1", glances=1, budget=2,
+                                     validation_presentations=2**32 - 1),
+                      "validation_presentations")):
         res, status = g.run_action(refine, bad, timeout=60)
         assert not res.success and why in res.message, res.message
         assert status == GoalStatus.STATUS_ABORTED and res.glances_used == 0

@@ -569,7 +569,8 @@ TRAIN_KINDS = ("glances", "dataset", "config")
 
 @st.composite
 def bad_refinements(draw, kind: str):
-    """refine_ham goals refused before any glance: glance count, budget, jitter, zone."""
+    """refine_ham goals refused before any glance: glance count, budget, jitter, eval or
+    validation placements, zone."""
     n = draw(st.integers(1, 10))
     if kind == "glances":
         return kind, RefineHam.Goal(zone="zone_1", glances=draw(st.sampled_from([0, 11])),
@@ -584,11 +585,16 @@ def bad_refinements(draw, kind: str):
                                     jitter_yaw=draw(st.one_of(st.floats(min_value=3.15,
                                                                         max_value=1e300),
                                                               NEGATIVE)))
+    if kind == "presentations":
+        field = draw(st.sampled_from(["eval_presentations", "validation_presentations"]))
+        return kind, RefineHam.Goal(zone="zone_1", glances=n, budget=n,
+                                    **{field: draw(st.integers(101, 2**32 - 1))})
     return kind, RefineHam.Goal(zone=draw(unknown(ZONES)), glances=n, budget=n)
 
 
-REFINE_KINDS = ("glances", "budget", "jitter", "zone")
-REFINE_WHY = {"glances": "glances", "budget": "budget", "jitter": "jitter", "zone": "placing"}
+REFINE_KINDS = ("glances", "budget", "jitter", "presentations", "zone")
+REFINE_WHY = {"glances": "glances", "budget": "budget", "jitter": "jitter",
+              "presentations": "_presentations must be <=", "zone": "placing"}
 
 
 @fuzz(4)

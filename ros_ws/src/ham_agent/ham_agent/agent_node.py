@@ -22,8 +22,10 @@ The `refine_ham` action (haptic_msgs/action/RefineHam; simulation) goes on train
 on live glances (ham_agent.refine: REINFORCE, the training's loss): the node places a random
 object with placement jitter (sim/place_object), runs a sampled-policy episode through
 execute_glance, and updates every `batch` episodes within a budget of glances; greedy
-identifications before and after measure it, checkpoints are written every CHECKPOINT_UPDATES
-updates, and the refined model is served at the end. Training and refinement share one slot.
+identifications before and after measure it. With validation placements (fixed, scored at the
+start, every `validate_every` updates and at the end) the best-scoring snapshot is written and
+served (BestSnapshot); without, a checkpoint every CHECKPOINT_UPDATES updates and the last one
+served. Training and refinement share one slot.
 
 Threads: the execute_glance action client lives on a helper node (with the process's remaps)
 spun by its own executor, so the action's execute callback can wait for glances without
@@ -72,7 +74,7 @@ from .dataset import DatasetError, load_dataset
 from .lookup import normalise_pressure
 from .model import HAM, HamConfig
 from .paths import default_dataset_path, default_models_dir
-from .refine import LiveRefiner, RefineConfig
+from .refine import BestSnapshot, LiveRefiner, RefineConfig
 from .train import ResumeError, TrainConfig, TrainingInterrupted, load_config, model_name, train
 
 R = ExecuteGlance.Result
@@ -86,7 +88,10 @@ STALL_GRACE_S = 10.0
 ACCEPT_TRIES = 2  # a lost acceptance (DDS discovery) is asked for again once
 POLL_S = 0.05  # s: how often a waiting glance looks at its result, feedback and deadline
 FEEDBACK_STEPS = 25  # train_ham: feedback every this many steps (and at every evaluation)
-CHECKPOINT_UPDATES = 10  # refine_ham: a checkpoint every this many updates (and at the end)
+CHECKPOINT_UPDATES = 10  # refine_ham without validation: a checkpoint every this many updates
+VALIDATE_UPDATES = 25  # refine_ham: validation every this many updates (a goal's 0)
+MAX_PRESENTATIONS = 100  # refine_ham: eval and validation placements per object (drawn up
+# front; each costs `glances` glances per evaluation or validation)
 PLACE_TIMEOUT_S = 10.0  # s wall for a sim/place_object answer
 MAX_JITTER_XY = 0.05  # m: refine_ham's placement jitter beyond this could leave the zone
 
@@ -397,6 +402,10 @@ class AgentNode(Node):
             if not (0.0 <= jxy <= MAX_JITTER_XY and 0.0 <= jyaw <= np.pi):
                 raise RefineError(f"jitter must be in [0, {MAX_JITTER_XY}] m and [0, pi] rad, "
                                   f"got {jxy}, {jyaw}")
+            for name in ("eval_presentations", "validation_presentations"):
+                if int(getattr(req, name)) > MAX_PRESENTATIONS:
+                    raise RefineError(f"{name} must be <= {MAX_PRESENTATIONS} per object, "
+                                      f"got {getattr(req, name)}")
             cfg = RefineConfig(batch=int(req.batch) or RefineConfig.batch,
                                learning_rate=float(req.learning_rate) or RefineConfig.learning_rate)
             if not self.place.wait_for_service(timeout_sec=5.0):
@@ -410,61 +419,103 @@ class AgentNode(Node):
             out = out_dir / model_name(n, False)
             refiner = LiveRefiner(model, cfg, seed=int(req.seed))
             episodes, glances_used, right, running = 0, 0, 0, 0.0
+            every = int(req.validate_every) or VALIDATE_UPDATES
+            best, validated_at = BestSnapshot(), -1  # the updates last validated
 
             def feedback(phase: str, accuracy: float = 0.0) -> None:
                 goal_handle.publish_feedback(RefineHam.Feedback(
                     phase=phase, episodes=episodes, glances_used=glances_used,
                     updates=refiner.updates, running_reward=running, accuracy=accuracy))
 
-            def place_random(obj: int | None = None) -> int:
-                o = int(rng.integers(len(names))) if obj is None else obj
-                dx, dy = (float(v) for v in rng.uniform(-jxy, jxy, 2))
-                self._place(names[o], req.zone, dx, dy, float(rng.uniform(-jyaw, jyaw)))
-                return o
+            def draw(o: int, r: np.random.Generator) -> tuple[int, float, float, float]:
+                """A placement of object `o`: offsets and yaw uniform within the jitter."""
+                dx, dy = (float(v) for v in r.uniform(-jxy, jxy, 2))
+                return o, dx, dy, float(r.uniform(-jyaw, jyaw))
 
-            def evaluate(phase: str) -> float:
-                hits = total = 0
-                for _ in range(int(req.eval_presentations)):
-                    for o in range(len(names)):
-                        place_random(o)
-                        hits += int(self._answer(model, req.zone, n) == o)
-                        total += 1
-                        feedback(phase, hits / total)
-                return hits / total if total else float("nan")
+            def score(placements: list[tuple[int, float, float, float]], phase: str) -> float:
+                """Greedy identifications of the model on `placements`: the accuracy."""
+                hits = 0
+                for i, (o, dx, dy, dyaw) in enumerate(placements, 1):
+                    self._place(names[o], req.zone, dx, dy, dyaw)
+                    hits += int(self._answer(model, req.zone, n) == o)
+                    feedback(phase, hits / i)
+                return hits / len(placements) if placements else float("nan")
+
+            def evaluate(phase: str) -> float:  # fresh placements from the refinement's stream
+                return score([draw(o, rng) for _ in range(int(req.eval_presentations))
+                              for o in range(len(names))], phase)
+
+            # fixed placements, drawn apart from the refinement's stream: every snapshot is
+            # scored on the same ones (the lockstep sim repeats a placement's glances)
+            vrng = np.random.default_rng([int(req.seed), 1])
+            validation = [draw(o, vrng) for _ in range(int(req.validation_presentations))
+                          for o in range(len(names))]
+
+            def validate() -> None:
+                """Score the model on the validation placements; a new best is the
+                checkpoint (so a cancel keeps the best so far)."""
+                nonlocal validated_at
+                accuracy = score(validation, "validate")
+                res.validation_glances += n * len(validation)
+                validated_at = refiner.updates
+                if best.offer(accuracy, refiner.updates, model):
+                    save_checkpoint(out, model, {**meta_out, "updates": refiner.updates})
 
             res.accuracy_before = evaluate("eval_before")
             meta_out = {**meta, "refined": {"zone": req.zone, "budget": budget,
                                             "jitter_xy": jxy, "jitter_yaw": jyaw,
                                             "batch": cfg.batch, "lr": cfg.learning_rate,
                                             "seed": int(req.seed),
-                                            "accuracy_before": res.accuracy_before}}
+                                            "accuracy_before": res.accuracy_before,
+                                            "validation_presentations":
+                                            int(req.validation_presentations),
+                                            "validate_every": every}}
+            if validation:
+                validate()
             while glances_used + n <= budget:
                 if goal_handle.is_cancel_requested:
                     cancelled = True
                     break
-                o = place_random()
+                o, dx, dy, dyaw = draw(int(rng.integers(len(names))), rng)
+                self._place(names[o], req.zone, dx, dy, dyaw)
                 ep, ok = refiner.episode(lambda x, phi: self._image(req.zone, x, phi), o, n)
                 episodes, glances_used, right = episodes + 1, glances_used + n, right + ok
                 running = float(ok) if episodes == 1 else 0.9 * running + 0.1 * float(ok)
-                if refiner.add(ep, o) is not None and refiner.updates % CHECKPOINT_UPDATES == 0:
-                    save_checkpoint(out, model, {**meta_out, "updates": refiner.updates})
+                updated = refiner.add(ep, o) is not None
                 feedback("refine")
+                if updated and validation and refiner.updates % every == 0:
+                    validate()
+                elif updated and not validation and refiner.updates % CHECKPOINT_UPDATES == 0:
+                    save_checkpoint(out, model, {**meta_out, "updates": refiner.updates})
             res.episodes, res.glances_used, res.updates = episodes, glances_used, refiner.updates
             res.train_accuracy = right / episodes if episodes else 0.0
             if cancelled:
+                kept = out.is_file() and (validation or refiner.updates >= CHECKPOINT_UPDATES)
                 res.message = (f"cancelled after {episodes} episodes ({refiner.updates} "
-                               "updates)" + (f"; last checkpoint {out}" if out.is_file()
-                                             and refiner.updates >= CHECKPOINT_UPDATES else ""))
+                               "updates)" + (f"; {'best-validated' if validation else 'last'}"
+                                             f" checkpoint {out}" if kept else ""))
             else:
+                if validation:
+                    if validated_at != refiner.updates:
+                        validate()  # the end point is a candidate too
+                    best.restore(model)
+                    res.served_updates, res.validation_accuracy = best.updates, best.score
+                    meta_out["refined"].update(validation_accuracy=best.score,
+                                               total_updates=refiner.updates)
+                else:
+                    res.served_updates = refiner.updates
                 res.accuracy_after = evaluate("eval_after")
                 meta_out["refined"]["accuracy_after"] = res.accuracy_after
-                save_checkpoint(out, model, {**meta_out, "updates": refiner.updates})
+                save_checkpoint(out, model, {**meta_out, "updates": res.served_updates})
                 self._models[n] = load_checkpoint(out)  # served as the file holds it
                 res.success, res.checkpoint = True, str(out)
+                chosen = (f"; validation ({len(validation)} placements): the snapshot after "
+                          f"{best.updates} updates, {best.score:.3f}" if validation else "")
                 res.message = (f"refined {n} glances with {glances_used} live glances "
                                f"({episodes} episodes, {refiner.updates} updates) in "
-                               f"{time.monotonic() - t0:.0f} s: accuracy {res.accuracy_before:.3f}"
-                               f" -> {res.accuracy_after:.3f}; serving {out}")
+                               f"{time.monotonic() - t0:.0f} s{chosen}: accuracy "
+                               f"{res.accuracy_before:.3f} -> {res.accuracy_after:.3f}; "
+                               f"serving {out}")
         except (RefineError, GlanceFailed, CheckpointError, ValueError, OSError) as exc:
             res.message = str(exc)
             self.get_logger().error(f"refine_ham: {res.message}")

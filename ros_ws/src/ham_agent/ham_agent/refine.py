@@ -6,12 +6,16 @@ training on the cache, with each glance's pressure image from the robot instead 
 dataset entry. Episodes are collected one by one (each costs real glances) and the model is
 updated every `batch` episodes. No ROS here: the agent node's `refine_ham` action gives the
 glances (`glance(x, phi) -> image`).
+
+One REINFORCE run's end point swings with its chance draws (through the graph, five runs of the
+1-glance model in zone_2 ended at 88.8-98.8 %), so the node scores snapshots on a fixed set of
+validation placements and serves the best one (`BestSnapshot`), not the last.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import torch
@@ -30,7 +34,8 @@ class RefineConfig:
     # Adam. In 800 live glances (plain loop, zone_2, +-1 cm +-5 deg, the 1-glance model)
     # 1e-4 moved nothing, 1e-3 gave 90 -> 96.5-97.7 % in three runs; through the graph, three
     # runs gave 88.4 -> 90.3, 96.9 and 98.1 %, and 2000 glances 98.8 and 88.8 % (seeds 0 and
-    # 5; README, "Online refinement": the runs do not agree)
+    # 5, the last snapshot served; README, "Online refinement": a run's snapshots swing, hence
+    # BestSnapshot)
     learning_rate: float = 1e-3
     reinforce_weight: float = 1.0
     baseline_weight: float = 1.0
@@ -94,3 +99,31 @@ class LiveRefiner:
         self.updates += 1
         self.model.eval()
         return losses
+
+
+@dataclass
+class BestSnapshot:
+    """The best-scoring snapshot of a model so far (its weights copied), for serving the best
+    validated point of a refinement rather than wherever the last update left it. A tie goes to
+    the later snapshot: on the same placements it is no worse, and it has seen more of the zone."""
+
+    score: float = -1.0
+    updates: int = -1
+    state: dict[str, torch.Tensor] = field(default_factory=dict, repr=False)
+
+    def offer(self, score: float, updates: int, model: HAM) -> bool:
+        """Keep `model`'s weights if `score` is at least the best so far; True if kept."""
+        if not 0.0 <= score <= 1.0:
+            raise ValueError(f"a validation score is an accuracy in [0, 1], got {score}")
+        if score < self.score:
+            return False
+        self.score, self.updates = float(score), int(updates)
+        self.state = {k: v.detach().clone() for k, v in model.state_dict().items()}
+        return True
+
+    def restore(self, model: HAM) -> None:
+        """Load the kept weights into `model` (eval mode)."""
+        if not self.state:
+            raise ValueError("no snapshot offered yet")
+        model.load_state_dict(self.state)
+        model.eval()

@@ -1,13 +1,16 @@
 """`refine_cli`: ask a running ham_agent to refine one of its models on live glances
 (the `refine_ham` action), with a progress bar from its feedback.
 
-    refine_cli --zone zone_2 --glances 1 --budget 2000 --jitter 0.01,5 [--eval 10] [--out DIR]
+    refine_cli --zone zone_2 --glances 1 --budget 2000 --jitter 0.01,5 [--eval 10]
+               [--validate 15] [--out DIR]
 
 `haptic_launch refine` runs it in a graph with the simulator, both controllers and the agent.
-Prints the accuracy before and after (greedy identifications, `--eval` per object) and the
-refined checkpoint, which the node serves from then on; exits 1 if the goal fails or is
-refused (the node's message says why), 130 on Ctrl-C (the goal is cancelled: the node keeps
-its last checkpoint).
+The node scores the model on `--validate` fixed placements per object at the start, every
+`--validate-every` updates and at the end, and serves the best-scoring snapshot (0: the last).
+Prints the accuracy before and after (greedy identifications on fresh placements, `--eval` per
+object), the snapshot chosen and the refined checkpoint, which the node serves from then on;
+exits 1 if the goal fails or is refused (the node's message says why), 130 on Ctrl-C (the goal
+is cancelled: the node keeps the checkpoint written so far).
 """
 
 from __future__ import annotations
@@ -49,18 +52,24 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--lr", type=float, default=0.0, help="Adam learning rate (0: 1e-3)")
     parser.add_argument("--eval", type=int, default=10,
                         help="greedy identifications per object before and after")
+    parser.add_argument("--validate", type=int, default=15,
+                        help="fixed validation placements per object; the best-scoring "
+                             "snapshot is served (0: no validation, serve the last)")
+    parser.add_argument("--validate-every", type=int, default=0,
+                        help="updates between validations (0: 25)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default="", help="checkpoints (default: the node's train_dir)")
     parser.add_argument("--timeout", type=float, default=6 * 3600.0, help="s for the goal")
     args, ros_args = parser.parse_known_args(argv)
-    for name in ("glances", "budget", "batch", "eval", "seed"):
+    for name in ("glances", "budget", "batch", "eval", "seed", "validate", "validate_every"):
         if getattr(args, name) < 0:
-            parser.error(f"--{name} must be >= 0")
+            parser.error(f"--{name.replace('_', '-')} must be >= 0")
     goal = RefineHam.Goal(zone=args.zone, glances=args.glances, budget=args.budget,
                           jitter_xy=args.jitter[0], jitter_yaw=args.jitter[1],
                           batch=args.batch, learning_rate=args.lr,
                           eval_presentations=args.eval, seed=args.seed,
-                          output_dir=args.out)
+                          output_dir=args.out, validation_presentations=args.validate,
+                          validate_every=args.validate_every)
     from tqdm import tqdm
 
     rclpy.init(args=ros_args, signal_handler_options=SignalHandlerOptions.NO)
@@ -93,6 +102,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"refine_cli: {measured}, {res.glances_used} glances, "
               f"{res.episodes} episodes, {res.updates} updates, training accuracy "
               f"{res.train_accuracy:.3f}; checkpoint {res.checkpoint}", flush=True)
+        if args.validate:
+            print(f"refine_cli: served the snapshot after {res.served_updates} of "
+                  f"{res.updates} updates (validation {res.validation_accuracy:.3f} on "
+                  f"{args.validate} placements per object, {res.validation_glances} glances)",
+                  flush=True)
     except (TimeoutError, ActionRejected) as exc:
         bar.close()
         print(f"refine_cli: {exc}", file=sys.stderr)

@@ -40,7 +40,7 @@ from haptic_msgs.srv import PlaceObject  # noqa: E402
 from haptic_sim.simulator import HapticSimulator  # noqa: E402
 
 sys.path.insert(0, str(REPO / "tests"))
-from ros_harness import RosGraph  # noqa: E402
+from ros_harness import DDS_UDP_ONLY, RosGraph  # noqa: E402
 
 ZONE = "zone_1"
 
@@ -93,9 +93,9 @@ def _s(d) -> float:
     return d.sec + d.nanosec * 1e-9
 
 
-def graph(glances: list[tuple[str, float, float]], log_dir: Path
+def graph(glances: list[tuple[str, float, float]], log_dir: Path, transport: str = "shm"
           ) -> tuple[float, list[tuple[str, float, float]]]:
-    g = RosGraph(log_dir)
+    g = RosGraph(log_dir, env=DDS_UDP_ONLY if transport == "udp" else None)
     try:
         g.start_glance_stack()
         glance = g.action_client(ExecuteGlance, "execute_glance", timeout=30)
@@ -117,11 +117,15 @@ def graph(glances: list[tuple[str, float, float]], log_dir: Path
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--glances", type=int, default=12)
+    parser.add_argument("--transport", choices=("shm", "udp"), default="shm",
+                        help="the graph's Fast DDS transport: shm = what the launcher gets "
+                             "(LOCALHOST discovery: shared memory + UDP), udp = UDPv4 on "
+                             "loopback only (tests/dds/udp_loopback.xml)")
     args = parser.parse_args()
     glances = poses(args.glances)
     lag = graph_lag()
     t_bare, r_bare, phase = bare(glances, lag)
-    t_graph, r_graph = graph(glances, Path("/tmp/haptic_glance_bench_glance"))
+    t_graph, r_graph = graph(glances, Path("/tmp/haptic_glance_bench_glance"), args.transport)
     print(f"{'object':14} {'x':>6} {'phi/pi':>7}  {'graph':>10} {'peak N':>7} {'sim s':>6}  "
           f"{'bare':>10} {'peak N':>7} {'sim s':>6}")
     for (obj, x, phi), (og, fg, sg), (ob, fb, sb) in zip(glances, r_graph, r_bare, strict=True):
@@ -136,6 +140,7 @@ def main() -> int:
     print("bare loop, mean per glance: " + ", ".join(f"{k} {v:.2f}" for k, v in phase.items()))
     print(f"RESULT graph_glances_per_s={gps_graph:.3g} bare_glances_per_s={gps_bare:.3g} "
           f"ratio={gps_graph / gps_bare:.3g} glances={len(glances)} lockstep_lag={lag} "
+          f"transport={args.transport} "
           f"sim_s_per_glance={cycles * PERIOD / len(glances):.3g} "
           f"graph_ms_per_cycle={t_graph / cycles * 1e3:.3g} "
           f"bare_ms_per_cycle={t_bare / (sum(s for *_, s in r_bare) / PERIOD) * 1e3:.3g} "

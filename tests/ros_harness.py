@@ -26,11 +26,25 @@ from rclpy.action import ActionClient
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
+# Fast DDS over UDPv4 on the loopback interface only, no shared memory (tests/dds/). The range
+# is SUBNET because rmw_fastrtps sets its own transports, SHM included, for LOCALHOST (ignoring
+# profiles and FASTDDS_BUILTIN_TRANSPORTS); the profile keeps every socket on 127.0.0.1, so
+# nothing leaves the host and the leased domain ids still keep runs apart. For graphs whose
+# nodes are SIGSTOPped or SIGKILLed: a SHM port whose process does not answer Fast DDS's health
+# check is replaced, and a resumed or restarted node can then stay deaf (eProsima/Fast-DDS#5053).
+DDS_UDP_ONLY = {
+    "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET",
+    "ROS_STATIC_PEERS": "127.0.0.1",
+    "FASTRTPS_DEFAULT_PROFILES_FILE": str(Path(__file__).with_name("dds") / "udp_loopback.xml"),
+}
+
 
 class RosGraph:
     """Starts nodes as processes in one domain and gives the test its own node to talk to them."""
 
-    def __init__(self, log_dir: Path) -> None:
+    def __init__(self, log_dir: Path, env: Mapping[str, str] | None = None) -> None:
+        """`env`: variables for every node of the graph and for the test's own participant
+        (set while it is created: rcl and Fast DDS read them then), e.g. DDS_UDP_ONLY."""
         self._lease = DomainLease()
         self.domain_id = self._lease.domain_id
         self.log_dir = Path(log_dir)
@@ -42,12 +56,22 @@ class RosGraph:
             "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
             "PYTHONUNBUFFERED": "1",
             "RCUTILS_COLORIZED_OUTPUT": "0",
+            **(env or {}),
         }
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=self.domain_id)
-        self.node: Node = rclpy.create_node(
-            f"test_harness_{os.getpid()}", context=self.context
-        )
+        saved = {k: os.environ.get(k) for k in (env or {})}
+        os.environ.update(env or {})
+        try:
+            self.context = rclpy.Context()
+            rclpy.init(context=self.context, domain_id=self.domain_id)
+            self.node: Node = rclpy.create_node(
+                f"test_harness_{os.getpid()}", context=self.context
+            )
+        finally:
+            for k, v in saved.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
 

@@ -4,9 +4,13 @@ Cartesian controller, glance controller, HAM agent as processes; tests/reliabili
 Each node in turn is SIGKILLed or SIGSTOPped mid-glance (the glance in Go Down) or
 mid-identification (its first glance in Go Down); the driver is reset mid-glance and between
 glances. Required, asserted per case: the surviving nodes report a clear error naming what was
-lost within ERROR_BOUND_S wall of the fault (measured from just before the signal or request),
-nothing hangs (every wait is bounded), the arm holds, and after the lost node is back
-(restarted, SIGCONT) the next glance or identification succeeds.
+lost, raised by the check meant to catch it (its message says which) and within REPORT_BOUND_S
+wall of the fault (measured from just before the signal or request; every fallback deadline is
+longer), nothing hangs (every wait is bounded), the arm holds, and after the lost node is back
+(restarted, SIGCONT) the next glance or identification succeeds. How fast the error arrives is
+measured, not asserted (DEVELOPERS.md: speed by measurement, not timed assertions): each case
+prints it against ERROR_GOAL_S, issue 14's 2 s goal (typically ~1 s: the 1 s watchdogs; a
+loaded CI machine once delivered an abort 2.2 s after the fault).
 
 - driver (sim) lost: the controller's ControllerState ERROR "joint state stale ... driver
   lost?" and the glance's ERROR naming it; no command after the controller's ERROR, the joints
@@ -48,10 +52,14 @@ from haptic_glance_controller.glance_machine import (
 )
 from haptic_msgs.action import ExecuteGlance, IdentifyObject
 from haptic_msgs.msg import ContactEvent, ControllerState, GlanceState
-from ros_harness import RosGraph
+from ros_harness import DDS_UDP_ONLY, RosGraph
 
 FULL = os.environ.get("HAPTIC_FULL_RELIABILITY") == "1"
-ERROR_BOUND_S = 2.0  # issue 14: a lost node is reported within 2 s wall
+ERROR_GOAL_S = 2.0  # issue 14: a lost node is reported within 2 s wall (measured, printed)
+# s wall: the asserted bound on fault -> reported error. The watchdogs fire at 1 s, and a lost
+# DDS sample is repaired at the next heartbeat (up to 3 s later: seen 3.47 s); the next slower
+# deadline (go_down_timeout 10 s, glance_timeout 60 s) would mean the watchdog missed it
+REPORT_BOUND_S = 8.0
 HOLD_RAD = 0.01  # rad: the most a joint target commanded after a fault may differ from the
 # measured pose at the fault (a hold)
 # rad: the most a joint may move after a fault: a descending arm (15 cm/s, ~0.005 rad per
@@ -69,7 +77,11 @@ pytestmark = pytest.mark.skipif(not (default_models_dir() / f"ham_g{GLANCES:02d}
 
 @pytest.fixture(scope="module")
 def stack(tmp_path_factory):
-    g = RosGraph(tmp_path_factory.mktemp("faults") / "logs")
+    # UDP, not shared memory: after a SIGSTOP/SIGCONT or a SIGKILL and restart on Fast DDS's
+    # SHM transport the node sometimes never heard again (3 of 26 runs on 2026-12-21: a
+    # resumed glance controller accepted no goal for 60 s; a restarted controller's state did
+    # not reach the glance controller); over UDP 20 of 20 passed (docs/reliability.md)
+    g = RosGraph(tmp_path_factory.mktemp("faults") / "logs", env=DDS_UDP_ONLY)
     s = None
     try:
         s = FaultStack(g)
@@ -83,7 +95,8 @@ def stack(tmp_path_factory):
         if out and TIMES:
             os.makedirs(out, exist_ok=True)
             with open(os.path.join(out, "faults.json"), "w") as f:
-                json.dump({"error_bound_s": ERROR_BOUND_S, "cases": TIMES}, f, indent=1)
+                json.dump({"error_goal_s": ERROR_GOAL_S, "report_bound_s": REPORT_BOUND_S,
+                           "cases": TIMES}, f, indent=1)
 
 
 @pytest.fixture(autouse=True)
@@ -95,8 +108,14 @@ def _restore(request):
 
 
 def report(capsys, case: str, **seconds: float | None) -> None:
+    """Print (and keep for faults.json) a case's times; a fault -> error time (`*_error`,
+    `*_abort`) over ERROR_GOAL_S is flagged, not failed."""
     TIMES[case] = dict(seconds)
-    parts = [f"{k} {v:.2f} s" if v is not None else f"{k} n/a" for k, v in seconds.items()]
+    parts = []
+    for k, v in seconds.items():
+        over = v is not None and k.endswith(("_error", "_abort")) and v > ERROR_GOAL_S
+        parts.append(f"{k} n/a" if v is None else
+                     f"{k} {v:.2f} s" + (f" (over the {ERROR_GOAL_S:g} s goal)" if over else ""))
     with capsys.disabled():
         print(f"\nFAULT {case}: " + ", ".join(parts))
 
@@ -149,7 +168,7 @@ def test_a_reset_mid_glance_ends_it_error_and_the_next_glance_succeeds(stack, ca
     res, status, t_res = stack.result_timed(handle, 10)
     assert res.outcome == R.ERROR and status == GoalStatus.STATUS_ABORTED, res.message
     assert "driver restarted during the glance" in res.message
-    assert t_res - t < ERROR_BOUND_S
+    assert t_res - t < REPORT_BOUND_S
     stack.g.spin_until(answer.done, 10, "the reset answer")
     # the arm holds where the reset put it: every joint state and command from then on is at
     # the first state on the new clock
@@ -179,13 +198,14 @@ def test_a_node_lost_mid_glance_is_reported_the_arm_holds_and_the_graph_recovers
     t = stack.kill(node) if how == "kill" else stack.pause(node)
     res, status, t_res = stack.result_timed(handle, 10)
     assert res.outcome == R.ERROR and status == GoalStatus.STATUS_ABORTED, res.message
-    assert t_res - t < ERROR_BOUND_S, res.message
+    assert t_res - t < REPORT_BOUND_S, res.message
     times = {"glance_error": t_res - t}
     if node == SIM:
         # the controller's stale-state check names the driver, and the glance says it
-        t_err, err = stack.wait_ctrl(lambda m: m.state == CS.ERROR, t, 5, "controller ERROR")
+        t_err, err = stack.wait_ctrl(lambda m: m.state == CS.ERROR, t, REPORT_BOUND_S,
+                                    "controller ERROR")
         assert "stale" in err.message and "driver lost?" in err.message, err.message
-        assert t_err - t < ERROR_BOUND_S
+        assert t_err - t < REPORT_BOUND_S
         assert "driver lost?" in res.message or "sensor data lost" in res.message, res.message
         times["controller_error"] = t_err - t
         t_quiet = t_err + 0.1  # from here the controller commands nothing
@@ -254,7 +274,7 @@ def test_a_node_lost_mid_identification_is_reported_and_the_next_identification_
     else:
         res, status, t_res = stack.result_timed(handle, 10)
         assert not res.success and status == GoalStatus.STATUS_ABORTED, res.message
-        assert t_res - t < ERROR_BOUND_S, res.message
+        assert t_res - t < REPORT_BOUND_S, res.message
         times["identify_abort"] = t_res - t
         if node == GLANCE:
             assert "lost the glance controller" in res.message, res.message

@@ -30,8 +30,8 @@ from rclpy.node import Node
 # is SUBNET because rmw_fastrtps sets its own transports, SHM included, for LOCALHOST (ignoring
 # profiles and FASTDDS_BUILTIN_TRANSPORTS); the profile keeps every socket on 127.0.0.1, so
 # nothing leaves the host and the leased domain ids still keep runs apart. For graphs whose
-# nodes are SIGSTOPped or SIGKILLed: a SHM port whose process does not answer Fast DDS's health
-# check is replaced, and a resumed or restarted node can then stay deaf (eProsima/Fast-DDS#5053).
+# nodes are SIGSTOPped or SIGKILLed: on SHM a resumed or restarted node could stay deaf (likely
+# Fast DDS replacing a port whose process missed its health check; eProsima/Fast-DDS#5053).
 DDS_UDP_ONLY = {
     "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET",
     "ROS_STATIC_PEERS": "127.0.0.1",

@@ -175,9 +175,19 @@ SUB = replace(TC, glances=2, steps=100, eval_every=10, eval_batches=1, batch_siz
               jitter_x=0.1, jitter_yaw_deg=5.0)
 
 
+# the parallel case: both workers must be mid-run at once, so each run outlasts the spread of
+# the workers' start-ups (at 100 steps one worker once finished before the other had begun)
+PAR = replace(SUB, steps=400)
+
+
 @pytest.fixture(scope="module")
 def sub_reference(ds) -> dict:
     return train(ds, HamConfig(), SUB, None, progress=False)
+
+
+@pytest.fixture(scope="module")
+def par_reference(ds) -> dict:
+    return train(ds, HamConfig(), PAR, None, progress=False)
 
 
 def assert_checkpoint_is(out: Path, ref: dict) -> None:
@@ -189,12 +199,13 @@ def assert_checkpoint_is(out: Path, ref: dict) -> None:
     assert timeless(m["curve"]) == json.loads(json.dumps(timeless(ref["curve"])))
 
 
-def _sub_cmd(data: Path, tmp: Path, out: Path, *glances: int, jobs: int = 1) -> list[str]:
+def _sub_cmd(data: Path, tmp: Path, out: Path, *glances: int, jobs: int = 1,
+             steps: int = SUB.steps) -> list[str]:
     cfg = _config(tmp, batch_size=SUB.batch_size, eval_every=SUB.eval_every,
                   eval_batches=SUB.eval_batches, seed=SUB.seed, jitter_x=SUB.jitter_x,
                   jitter_yaw_deg=SUB.jitter_yaw_deg)
     return ["--dataset", str(data), "--config", str(cfg), "--out", str(out), "--steps",
-            str(SUB.steps), "--jobs", str(jobs), "--no-progress", "--glances",
+            str(steps), "--jobs", str(jobs), "--no-progress", "--glances",
             *map(str, glances)]
 
 
@@ -221,10 +232,10 @@ def test_sigint_to_ham_train_then_the_same_command_resumes(data, sub_reference, 
 
 
 def test_sigint_to_parallel_ham_train_resumes_each_model_and_skips_finished(
-        data, sub_reference, tmp_path, capfd) -> None:
+        data, par_reference, tmp_path, capfd) -> None:
     models = tmp_path / "models"
-    assert main(_sub_cmd(data, tmp_path, models / "ham_g01.pt", 1)) == 0
-    cmd = _sub_cmd(data, tmp_path, models, 1, 2, 3, jobs=2)
+    assert main(_sub_cmd(data, tmp_path, models / "ham_g01.pt", 1, steps=PAR.steps)) == 0
+    cmd = _sub_cmd(data, tmp_path, models, 1, 2, 3, jobs=2, steps=PAR.steps)
     running = [models / "ham_g02.pt", models / "ham_g03.pt"]
     with _ham_train(*cmd) as proc:
         stdout, stderr = _ctrl_c_when(proc, lambda: all(resume_path(p).exists()
@@ -240,10 +251,10 @@ def test_sigint_to_parallel_ham_train_resumes_each_model_and_skips_finished(
     # the same command, but one model after the other in this process (the workers run the
     # same train(); two more worker start-ups would double the test's time)
     capfd.readouterr()
-    assert main(_sub_cmd(data, tmp_path, models, 1, 2, 3, jobs=1)) == 0
+    assert main(_sub_cmd(data, tmp_path, models, 1, 2, 3, jobs=1, steps=PAR.steps)) == 0
     stdout = capfd.readouterr().out
     assert "ham_g01.pt: already trained with these inputs" in stdout
     for p in running:
         assert f"{p.name}: resuming from step {steps[p]}" in stdout
-        assert load_checkpoint(p)[1]["step"] == SUB.steps and not resume_path(p).exists()
-    assert_checkpoint_is(models / "ham_g02.pt", sub_reference)  # SUB is the 2-glance model
+        assert load_checkpoint(p)[1]["step"] == PAR.steps and not resume_path(p).exists()
+    assert_checkpoint_is(models / "ham_g02.pt", par_reference)  # PAR is the 2-glance model

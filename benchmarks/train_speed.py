@@ -1,7 +1,9 @@
-"""Training speed of the HAM: 5000 steps x batch 64 x 10 glances on this CPU, per gradient mode.
+"""Training speed of the HAM: 5000 steps x batch 64 x 10 glances on this CPU, per gradient mode
+and matmul setting.
 
 For each gradient mode (`full`: backprop through every glance; `last_glance`: through the last
-one, the earlier glances' LSTM state an input), with the configured matmul dtype:
+one, the earlier glances' LSTM state an input) and each matmul setting (`auto`, as ham.yaml
+ships it, resolved on this CPU by ham_agent.arithmetic; `float32`; `bfloat16`), side by side:
 
   train      the real Trainer.step (policy sampling, dataset lookup, REINFORCE + NLL +
              baseline losses, fused Adam) on the shipped dataset (or the synthetic one if
@@ -12,10 +14,12 @@ one, the earlier glances' LSTM state an input), with the configured matmul dtype
   bare       the same network arithmetic (HAM.fast_glance on the same weights and dtype,
              the same gradient mode) forward + backward for the glances on fixed random
              inputs and a fused Adam step, no sampling, lookup or RL losses: the floor
-ratio = train steps/s / bare steps/s (1.0: the RL machinery costs nothing on top).
+ratio = train steps/s / bare steps/s (1.0: the RL machinery costs nothing on top);
+auto_vs_best = auto's train steps/s / the faster explicit dtype's (the goal: >= 0.9).
+It prints the CPU (model, torch's capability report, AMX-BF16) and what auto chose.
 
 Run: .venv/bin/python benchmarks/train_speed.py [--steps 5000] [--glances 10]
-         [--modes full,last_glance] [--matmul bfloat16]
+         [--modes full,last_glance] [--matmul auto,float32,bfloat16]
 Timing runs share the CPU: wrap them in `flock /tmp/haptic_bench.lock ...`.
 """
 
@@ -34,9 +38,10 @@ if "haptic_bringup" not in os.environ.get("AMENT_PREFIX_PATH", ""):  # re-exec i
              [str(REPO / "tools" / "ros_env.sh"), sys.executable, *sys.argv])
 
 import torch  # noqa: E402
+from ham_agent.arithmetic import SETTINGS, cpu_arithmetic, resolve_matmul  # noqa: E402
 from ham_agent.dataset import load_dataset  # noqa: E402
 from ham_agent.lookup import GlanceTable  # noqa: E402
-from ham_agent.model import GRADIENT_MODES, HAM, MATMUL_DTYPES, HamConfig  # noqa: E402
+from ham_agent.model import GRADIENT_MODES, HAM, HamConfig  # noqa: E402
 from ham_agent.paths import default_dataset_path  # noqa: E402
 from ham_agent.synthetic import make_synthetic  # noqa: E402
 from ham_agent.train import TrainConfig, Trainer, load_config  # noqa: E402
@@ -53,7 +58,7 @@ def bare(model_cfg: HamConfig, tc: TrainConfig, steps: int) -> float:
     labels = torch.randint(0, model_cfg.classes, (b,))
     t0 = time.perf_counter()
     for _ in range(steps):
-        w = model.rollout_weights(tc.matmul, b)
+        w = model.rollout_weights(resolve_matmul(tc.matmul).dtype, b)
         h, c = model.initial_state(b)
         for t in range(tc.glances):
             with torch.set_grad_enabled(tc.gradient == "full" or t == tc.glances - 1):
@@ -83,6 +88,18 @@ def run_mode(table: GlanceTable, model_cfg: HamConfig, tc: TrainConfig, steps: i
             "accuracy_g8": ev["accuracy_by_glance"][min(8, tc.glances) - 1]}
 
 
+def cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    import platform
+
+    return platform.processor() or platform.machine()
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--steps", type=int, default=5000)
@@ -90,12 +107,15 @@ def main() -> int:
     parser.add_argument("--bare-steps", type=int, default=500)
     parser.add_argument("--modes", default=",".join(GRADIENT_MODES),
                         help="comma-separated gradient modes (default: both)")
-    parser.add_argument("--matmul", choices=tuple(MATMUL_DTYPES), default=None,
-                        help="matmul dtype (default: ham.yaml's)")
+    parser.add_argument("--matmul", default=",".join(SETTINGS),
+                        help="comma-separated matmul settings (default: auto,float32,bfloat16)")
     args = parser.parse_args()
     modes = [m for m in args.modes.split(",") if m]
     if not modes or set(modes) - set(GRADIENT_MODES):
         parser.error(f"--modes: a comma-separated subset of {GRADIENT_MODES}")
+    settings = [m for m in args.matmul.split(",") if m]
+    if not settings or set(settings) - set(SETTINGS):
+        parser.error(f"--matmul: a comma-separated subset of {SETTINGS}")
     path = default_dataset_path()
     if path.is_file():
         ds, source = load_dataset(path), "shipped"
@@ -104,23 +124,40 @@ def main() -> int:
         ds, source = load_dataset(make_synthetic(tmp)), "synthetic"
     cfg = load_config()
     model_cfg, table = HamConfig.from_config(cfg), GlanceTable(ds)
+    auto = resolve_matmul("auto")
+    print(f"CPU {cpu_model()}: {cpu_arithmetic().describe()}; auto -> {auto.dtype}",
+          flush=True)
     results, tc = {}, None
     for mode in modes:
-        tc = TrainConfig.from_config(cfg, glances=args.glances, steps=args.steps,
-                                     gradient=mode, matmul=args.matmul)
-        r = results[mode] = run_mode(table, model_cfg, tc, args.steps, args.bare_steps)
-        print(f"{mode:>11}: {args.steps} steps x {tc.batch_size} x {args.glances} glances in "
-              f"{r['seconds']:.1f} s wall, {r['cpu_seconds']:.1f} s CPU "
-              f"({r['steps_per_second']:.1f} steps/s; bare {r['bare_steps_per_second']:.1f}, "
-              f"ratio {r['ratio']:.2f}); accuracy {r['accuracy'] * 100:.2f} % after "
-              f"{args.glances} glances, {r['accuracy_g8'] * 100:.2f} % after 8", flush=True)
+        for setting in settings:
+            tc = TrainConfig.from_config(cfg, glances=args.glances, steps=args.steps,
+                                         gradient=mode, matmul=setting)
+            r = results[f"{mode}_{setting}"] = run_mode(table, model_cfg, tc, args.steps,
+                                                        args.bare_steps)
+            dtype = resolve_matmul(setting).dtype
+            print(f"{mode:>11} {setting:>8} ({dtype}): {args.steps} steps x {tc.batch_size} x "
+                  f"{args.glances} glances in {r['seconds']:.1f} s wall, "
+                  f"{r['cpu_seconds']:.1f} s CPU ({r['steps_per_second']:.1f} steps/s; bare "
+                  f"{r['bare_steps_per_second']:.1f}, ratio {r['ratio']:.2f}); accuracy "
+                  f"{r['accuracy'] * 100:.2f} % after {args.glances} glances, "
+                  f"{r['accuracy_g8'] * 100:.2f} % after 8", flush=True)
+    extra = []
+    for mode in modes:
+        explicit = [results[f"{mode}_{d}"]["steps_per_second"] for d in ("float32", "bfloat16")
+                    if f"{mode}_{d}" in results]
+        if f"{mode}_auto" in results and explicit:
+            best = max(explicit)
+            auto_sps = results[f"{mode}_auto"]["steps_per_second"]
+            extra.append(f"{mode}_auto_vs_best={auto_sps / best:.3f}")
     print(f"dataset {source} ({ds.size} entries), torch {torch.__version__}, "
-          f"{tc.threads} thread(s), optimizer {tc.optimizer}, matmul {tc.matmul}, "
+          f"{tc.threads} thread(s), optimizer {tc.optimizer}, auto: {auto.reason}, "
           f"load average {os.getloadavg()[0]:.2f}")
     fields = " ".join(f"{m}_{k}={v:.4f}" if k.startswith("accuracy") else f"{m}_{k}={v:.2f}"
                       for m, r in results.items() for k, v in r.items())
-    print(f"RESULT {fields} glances={args.glances} batch={tc.batch_size} steps={args.steps} "
-          f"threads={tc.threads} matmul={tc.matmul}")
+    print(f"RESULT {fields} {' '.join(extra)} glances={args.glances} batch={tc.batch_size} "
+          f"steps={args.steps} threads={tc.threads} auto_dtype={auto.dtype} "
+          f"cpu_capability={cpu_arithmetic().capability} "
+          f"amx_bf16={int(cpu_arithmetic().amx_bf16)}")
     return 0
 
 

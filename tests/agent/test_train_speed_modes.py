@@ -25,12 +25,12 @@ def table(ds) -> GlanceTable:
 
 def test_gradient_and_matmul_options_are_validated() -> None:
     tc = TrainConfig.from_config(load_config())
-    assert tc.gradient in ("full", "last_glance") and tc.matmul in ("float32", "bfloat16")
-    for key, good in (("gradient", "full"), ("gradient", "last_glance"),
+    assert tc.gradient in ("full", "last_glance") and tc.matmul == "auto"
+    for key, good in (("gradient", "full"), ("gradient", "last_glance"), ("matmul", "auto"),
                       ("matmul", "float32"), ("matmul", "bfloat16")):
         assert getattr(TrainConfig.from_config({"training": {key: good}}), key) == good
     for key, bad in (("gradient", "truncated"), ("gradient", "Full"), ("gradient", 1),
-                     ("matmul", "float16"), ("matmul", "bf16")):
+                     ("matmul", "float16"), ("matmul", "bf16"), ("matmul", "Auto")):
         with pytest.raises(ValueError, match=f"training.{key} must be"):
             TrainConfig.from_config({"training": {key: bad}})
     model = HAM(HamConfig())
@@ -136,9 +136,18 @@ def test_batched_evaluation_is_batch_by_batch(table, random_policy: bool) -> Non
     assert got["accuracy_by_glance"] == (correct / 80).tolist()
 
 
-def test_a_short_fast_mode_run_learns(ds) -> None:
-    tc = TrainConfig(glances=3, steps=150, eval_every=150, eval_batches=10, seed=1,
-                     gradient="last_glance", matmul="bfloat16")
-    m = train(ds, HamConfig(), tc, None, progress=False)
-    assert m["final"]["accuracy"] > 0.6, m["final"]  # chance is 0.25
-    assert m["final"]["matmul"] == "float32" and m["training"]["gradient"] == "last_glance"
+def test_a_short_fast_mode_run_learns_alike_in_both_dtypes(ds) -> None:
+    """The same seed in float32 and bfloat16 matmuls: both learn, to accuracies within the
+    evaluation's noise of each other (the dtype is arithmetic, not a different model)."""
+    acc = {}
+    for dtype in ("float32", "bfloat16"):
+        tc = TrainConfig(glances=3, steps=150, eval_every=75, eval_batches=10, seed=1,
+                         gradient="last_glance", matmul=dtype)
+        m = train(ds, HamConfig(), tc, None, progress=False)
+        assert m["final"]["accuracy"] > 0.6, (dtype, m["final"])  # chance is 0.25
+        assert m["final"]["matmul"] == "float32" and m["training"]["gradient"] == "last_glance"
+        assert m["curve"][0]["matmul"] == dtype  # the learning curve in the training's dtype
+        assert m["arithmetic"]["setting"] == m["arithmetic"]["dtype"] == dtype
+        acc[dtype] = m["final"]["accuracy"]
+    # 640 evaluation episodes: a binomial sd of <= 2 points; 0.1 is ~5 sd
+    assert abs(acc["float32"] - acc["bfloat16"]) <= 0.1, acc

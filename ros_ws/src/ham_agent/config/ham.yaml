@@ -40,9 +40,12 @@ training:
   # glance in both (their heads read detached states). Measured (benchmarks/train_speed.py):
   # last_glance is ~2x faster (82 vs 168 s) and reaches the same 99.9 % at 8 and 10 glances.
   gradient: last_glance
-  # dtype of the big matmuls (glimpse fc_2, LSTM gates): float32 | bfloat16 (AMX; float32
-  # weights, LSTM state, gradients and Adam; the final evaluation is float32)
-  matmul: bfloat16
+  # dtype of the big matmuls (glimpse fc_2, LSTM gates): auto | float32 | bfloat16. auto:
+  # bfloat16 where the CPU has native bf16 matrix units (AMX), float32 elsewhere (on AVX2 the
+  # bf16 step is ~6x slower), decided per process from torch's CPU report
+  # (ham_agent.arithmetic). Weights, LSTM state, gradients and Adam stay float32; the final
+  # evaluation is float32; not part of a model's fingerprint.
+  matmul: auto
   seed: 0
   # Placement augmentation (ham_agent.augment): a lab places objects by hand, a few mm and
   # degrees off. Each episode's object lies off-centre along the zone's x axis by

@@ -12,4 +12,8 @@ ham_agent:
     policy: greedy          # greedy: the location net's mean pose | sample: as in training
     glance_timeout: 60.0    # [s wall] per execute_glance call
     seed: 0                 # policy: sample
+    # dtype of the model's matmuls in identify_object and refine_ham: auto (bfloat16 where
+    # the CPU has native bf16 matrix units, float32 elsewhere; ham_agent.arithmetic) |
+    # float32 | bfloat16. train_ham follows ham.yaml's training.matmul
+    matmul: auto
     train_dir: ""           # train_ham's checkpoints; empty: $ROS_HOME/ham_agent/models

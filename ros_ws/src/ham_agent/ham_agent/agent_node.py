@@ -69,6 +69,7 @@ from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 
+from .arithmetic import inference_context, resolve_matmul
 from .checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from .dataset import DatasetError, load_dataset
 from .lookup import normalise_pressure
@@ -128,6 +129,8 @@ class AgentNode(Node):
         self.train_dir = Path(train_dir) if train_dir else default_train_dir()
         if self.policy not in ("greedy", "sample"):
             raise ValueError(f"policy must be greedy or sample, got {self.policy!r}")
+        # the model's matmuls in identification and refinement (train_ham: ham.yaml's own)
+        self.matmul = resolve_matmul(self.declare_parameter("matmul", "auto").value)
         self.gen = torch.Generator().manual_seed(seed)
         self._models: dict[int, tuple[HAM, dict]] = {}
         self._lock = threading.Lock()  # one identification at a time
@@ -151,7 +154,8 @@ class AgentNode(Node):
                                            callback_group=ReentrantCallbackGroup())
         have = sorted(p.name for p in self.models_dir.glob("ham_g*.pt"))
         self.get_logger().info(f"identify_object ready; models in {self.models_dir}: "
-                               f"{', '.join(have) or 'none'}; policy {self.policy}")
+                               f"{', '.join(have) or 'none'}; policy {self.policy}; matmul "
+                               f"{self.matmul.dtype} ({self.matmul.reason})")
 
     def model(self, glances: int) -> tuple[HAM, dict]:
         """The model trained for `glances` glances; CheckpointError naming the file if it is
@@ -255,7 +259,8 @@ class AgentNode(Node):
                 g = self.run_glance(req.zone, x, phi)
                 img = msg_to_image(g.pressure) if g.outcome == R.SUCCESS else np.zeros((16, 16))
                 p = normalise_pressure(torch.as_tensor(img, dtype=torch.float32).reshape(1, -1))
-                state = model.step(state, p, pose)
+                with inference_context(self.matmul.dtype):
+                    state = model.step(state, p, pose)
                 probs = state.log_probs.exp()[0]
                 res.x.append(x)
                 res.phi.append(phi)
@@ -378,7 +383,8 @@ class AgentNode(Node):
             pose, _, _ = model.next_pose(state, greedy=True)
             img = self._image(zone, float(pose[0, 0]), float(pose[0, 1]) * PHI_LIMIT)
             p = normalise_pressure(torch.as_tensor(img, dtype=torch.float32).reshape(1, -1))
-            state = model.step(state, p, pose)
+            with inference_context(self.matmul.dtype):
+                state = model.step(state, p, pose)
         return int(state.log_probs.argmax())
 
     def _on_refine(self, goal_handle) -> RefineHam.Result:
@@ -417,7 +423,7 @@ class AgentNode(Node):
             out_dir = Path(req.output_dir) if req.output_dir else self.train_dir
             out_dir.mkdir(parents=True, exist_ok=True)
             out = out_dir / model_name(n, False)
-            refiner = LiveRefiner(model, cfg, seed=int(req.seed))
+            refiner = LiveRefiner(model, cfg, seed=int(req.seed), matmul=self.matmul.dtype)
             episodes, glances_used, right, running = 0, 0, 0, 0.0
             every = int(req.validate_every) or VALIDATE_UPDATES
             best, validated_at = BestSnapshot(), -1  # the updates last validated

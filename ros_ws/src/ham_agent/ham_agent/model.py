@@ -144,7 +144,8 @@ class HAM(nn.Module):
         return z, z.clone()
 
     def classify(self, h: torch.Tensor) -> torch.Tensor:
-        return F.log_softmax(self.classifier(h), dim=-1)
+        # float32 log-probabilities also under a bfloat16 autocast (ham_agent.arithmetic)
+        return F.log_softmax(self.classifier(h).float(), dim=-1)
 
     def sample_pose(self, mean: torch.Tensor, std: torch.Tensor,
                     generator: torch.Generator | None) -> tuple[torch.Tensor, torch.Tensor]:

@@ -21,6 +21,7 @@ import numpy as np
 import torch
 from haptic_common.zones import PHI_LIMIT
 
+from .arithmetic import inference_context
 from .lookup import normalise_pressure
 from .model import HAM, Episode, Losses, ham_loss
 
@@ -52,8 +53,9 @@ class RefineConfig:
 class LiveRefiner:
     """Collects live episodes and updates the model every `batch` of them."""
 
-    def __init__(self, model: HAM, cfg: RefineConfig, seed: int = 0) -> None:
-        self.model, self.cfg = model, cfg
+    def __init__(self, model: HAM, cfg: RefineConfig, seed: int = 0,
+                 matmul: str = "float32") -> None:
+        self.model, self.cfg, self.matmul = model, cfg, matmul
         self.opt = torch.optim.Adam(model.parameters(), lr=cfg.learning_rate)
         self.gen = torch.Generator().manual_seed(seed)
         self._episodes: list[Episode] = []
@@ -71,8 +73,9 @@ class LiveRefiner:
             pose, lp, base = m.next_pose(state, generator=self.gen)
             x, phi = float(pose[0, 0]), float(pose[0, 1]) * PHI_LIMIT
             img = np.asarray(glance(x, phi), dtype=np.float32).reshape(1, -1)
-            state = m.step(state, normalise_pressure(torch.from_numpy(img)), pose,
-                           classify=False)
+            with inference_context(self.matmul):
+                state = m.step(state, normalise_pressure(torch.from_numpy(img)), pose,
+                               classify=False)
             log_pi.append(lp)
             baselines.append(base)
             poses.append(pose)

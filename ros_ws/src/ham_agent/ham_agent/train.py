@@ -35,6 +35,8 @@ from typing import Any, Protocol
 import torch
 import yaml
 
+from .arithmetic import SETTINGS as MATMUL_SETTINGS
+from .arithmetic import MatmulChoice, resolve_matmul
 from .augment import MAX_YAW_DEG, TactileAugment, yaw_images
 from .checkpoint import (
     CheckpointError,
@@ -45,7 +47,7 @@ from .checkpoint import (
 )
 from .dataset import DatasetError, GlanceDataset, load_dataset
 from .lookup import PHI_SCALE, GlanceTable, normalise_pressure
-from .model import GRADIENT_MODES, HAM, MATMUL_DTYPES, HamConfig, ham_loss
+from .model import GRADIENT_MODES, HAM, HamConfig, ham_loss
 from .paths import default_dataset_path, default_models_dir, share_path
 
 
@@ -68,7 +70,7 @@ class TrainConfig:
     eval_batches: int = 100
     threads: int = 1
     gradient: str = "last_glance"
-    matmul: str = "bfloat16"
+    matmul: str = "auto"  # auto | float32 | bfloat16: ham_agent.arithmetic
     seed: int = 0
     # tactile augmentation (ham_agent.augment, the simulator's `noise` defects): off at 0
     noise_tactile_std: float = 0.0
@@ -96,8 +98,8 @@ class TrainConfig:
         if self.gradient not in GRADIENT_MODES:
             raise ValueError(f"training.gradient must be {' or '.join(GRADIENT_MODES)}, "
                              f"got {self.gradient!r}")
-        if self.matmul not in MATMUL_DTYPES:
-            raise ValueError(f"training.matmul must be {' or '.join(MATMUL_DTYPES)}, "
+        if self.matmul not in MATMUL_SETTINGS:
+            raise ValueError(f"training.matmul must be {', '.join(MATMUL_SETTINGS)}, "
                              f"got {self.matmul!r}")
         if not (self.lr > 0 and math.isfinite(self.lr)):
             raise ValueError(f"training.lr must be > 0, got {self.lr}")
@@ -209,6 +211,8 @@ class Trainer:
         else:
             self.opt = torch.optim.RMSprop(params, lr=tc.lr)
         self.step_count = 0
+        # `auto` resolved once, on the CPU this trainer runs on (ham_agent.arithmetic)
+        self.matmul: MatmulChoice = resolve_matmul(tc.matmul)
 
     def sensor(self, labels: torch.Tensor, pose: torch.Tensor) -> torch.Tensor:
         at = pose
@@ -257,7 +261,8 @@ class Trainer:
         if self.source is not None:
             labels, sensor = self.source.begin(labels), self.source
         ep = model.rollout(sensor, labels, tc.glances, random_policy=tc.random_policy,
-                           generator=self.gen, gradient=tc.gradient, matmul=tc.matmul)
+                           generator=self.gen, gradient=tc.gradient,
+                           matmul=self.matmul.dtype)
         losses = ham_loss(ep, labels, random_policy=tc.random_policy,
                           reinforce_weight=tc.reinforce_weight,
                           baseline_weight=tc.baseline_weight, reduction=tc.loss_reduction)
@@ -374,6 +379,7 @@ def resume_path(ckpt: Path) -> Path:
     return ckpt.with_suffix(".resume")
 
 
+ARITHMETIC_FIELDS = ("matmul",)
 AUGMENT_FIELDS = ("noise_tactile_std", "noise_dead_taxels", "noise_gain_std", "jitter_x",
                   "jitter_yaw_deg")
 
@@ -381,10 +387,21 @@ AUGMENT_FIELDS = ("noise_tactile_std", "noise_dead_taxels", "noise_gain_std", "j
 def fingerprint(dataset_sha256: str, model_cfg: HamConfig, tc: TrainConfig) -> dict[str, Any]:
     """What a run's result depends on: a resume file or a finished checkpoint is only used
     by a run with the same fingerprint."""
-    # augmentation fields at 0 (off) are left out: models trained before they existed match
-    training = {k: v for k, v in asdict(tc).items() if not (k in AUGMENT_FIELDS and not v)}
+    # augmentation fields at 0 (off) are left out: models trained before they existed match;
+    # the matmul dtype is arithmetic, not an input (ham_agent.arithmetic): left out too
+    training = {k: v for k, v in asdict(tc).items()
+                if k not in ARITHMETIC_FIELDS and not (k in AUGMENT_FIELDS and not v)}
     return {"dataset_sha256": dataset_sha256, "model": model_cfg.to_dict(),
             "training": training, "torch": str(torch.__version__)}
+
+
+def comparable(fp: Any) -> Any:
+    """A stored fingerprint as `fingerprint` makes it now: files written when it still held
+    the matmul dtype match a run that differs only in that."""
+    if not (isinstance(fp, Mapping) and isinstance(fp.get("training"), Mapping)):
+        return fp
+    training = {k: v for k, v in fp["training"].items() if k not in ARITHMETIC_FIELDS}
+    return {**fp, "training": training}
 
 
 def _differences(old: Any, new: Mapping[str, Any], prefix: str = "") -> list[str]:
@@ -414,7 +431,7 @@ def load_resume(path: Path, fp: Mapping[str, Any]) -> dict[str, Any]:
     if blob.get("version") != RESUME_VERSION:
         raise ResumeError(f"{path}: resume file version {blob.get('version')!r} != "
                           f"{RESUME_VERSION}; {hint}")
-    diff = _differences(blob.get("fingerprint"), fp)
+    diff = _differences(comparable(blob.get("fingerprint")), fp)
     if diff:
         raise ResumeError(f"{path}: resume file of a run with other inputs "
                           f"({'; '.join(diff)}); rerun with --restart to discard it")
@@ -515,8 +532,8 @@ def train(ds: GlanceDataset, model_cfg: HamConfig, tc: TrainConfig, out: Path | 
             bar.update(1)
             if s % tc.eval_every == 0 or s == tc.steps:
                 # the learning curve in the training's matmul dtype, the final model in
-                # float32 (what the agent runs and ham_eval reports)
-                mm = "float32" if s == tc.steps else tc.matmul
+                # float32 (what ham_eval reports)
+                mm = "float32" if s == tc.steps else trainer.matmul.dtype
                 ev = trainer.evaluate(matmul=mm)
                 curve.append({"step": s, **ev, "matmul": mm, "lr": trainer.lr(),
                               "loss": stats["loss"], "train_reward": running,
@@ -534,7 +551,8 @@ def train(ds: GlanceDataset, model_cfg: HamConfig, tc: TrainConfig, out: Path | 
                            "entries": ds.size},
                "train_seconds": train_s, "wall_seconds": time.perf_counter() - t0,
                "steps_per_second": tc.steps / train_s, "final": final, "curve": curve,
-               "torch": torch.__version__, "fingerprint": fp}
+               "torch": torch.__version__, "arithmetic": trainer.matmul.to_dict(),
+               "fingerprint": fp}
     if out is not None:
         meta = {k: metrics[k] for k in ("policy", "glances", "dataset", "train_seconds")}
         meta.update(step=tc.steps, accuracy=final["accuracy"], objects=list(ds.objects),
@@ -560,7 +578,8 @@ def finished_metrics(ckpt: Path, fp: Mapping[str, Any]) -> dict[str, Any] | None
     except (CheckpointError, OSError, ValueError):
         return None
     fp = json.loads(json.dumps(fp))  # as the metrics file has it (tuples -> lists)
-    if meta.get("fingerprint") != fp or not isinstance(m, dict) or m.get("fingerprint") != fp:
+    if (comparable(meta.get("fingerprint")) != fp or not isinstance(m, dict)
+            or comparable(m.get("fingerprint")) != fp):
         return None
     return m
 
@@ -589,7 +608,7 @@ def _train_job(ds: GlanceDataset, model_cfg: HamConfig, tc: TrainConfig, out: Pa
 def _line(out: Path, m: dict) -> str:
     return (f"ham_train: {out.name}: accuracy {m['final']['accuracy']:.4f} after "
             f"{m['training']['steps']} steps ({m['train_seconds']:.1f} s, "
-            f"{m['steps_per_second']:.1f} steps/s)")
+            f"{m['steps_per_second']:.1f} steps/s, matmul {m['arithmetic']['dtype']})")
 
 
 def model_name(glances: int, random_policy: bool) -> str:
@@ -621,8 +640,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--random-policy", action="store_true", default=None)
     parser.add_argument("--gradient", choices=GRADIENT_MODES, default=None,
                         help="training.gradient: full | last_glance (default: ham.yaml)")
-    parser.add_argument("--matmul", choices=tuple(MATMUL_DTYPES), default=None,
-                        help="training.matmul: float32 | bfloat16 (default: ham.yaml)")
+    parser.add_argument("--matmul", choices=MATMUL_SETTINGS, default=None,
+                        help="training.matmul: auto (bfloat16 only on CPUs with native bf16 "
+                             "matrix units) | float32 | bfloat16 (default: ham.yaml)")
     parser.add_argument("--all", action="store_true",
                         help="train 1..10 glances with the learned and the random policy")
     parser.add_argument("--out", default=None,
@@ -666,6 +686,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"ham_train: error: {exc}", file=sys.stderr)
         return 2
     several = len(tcs) > 1
+    for setting in dict.fromkeys(tc.matmul for tc in tcs):
+        choice = resolve_matmul(setting)
+        print(f"ham_train: matmul {choice.dtype} ({choice.reason})", flush=True)
     out_dir = Path(args.out) if args.out and (several or Path(args.out).is_dir()) \
         else default_models_dir()
 

@@ -20,7 +20,7 @@ WORKSPACE = {p.parent.name for p in SRC.glob("*/package.xml")}
 ROSDEP = {"numpy": "python3-numpy", "yaml": "python3-yaml", "h5py": "python3-h5py",
           "tqdm": "python3-tqdm", "matplotlib": "python3-matplotlib", "PIL": "python3-pil"}
 PIP_ONLY = {"mujoco", "torch", "rosbags", "mcap", "foxglove", "gymnasium", "ap_gym",
-            "sb3_contrib", "stable_baselines3"}
+            "sb3_contrib", "stable_baselines3", "ray"}
 ROS = {"rclpy", "builtin_interfaces", "std_msgs", "sensor_msgs", "geometry_msgs", "std_srvs",
        "rosgraph_msgs", "action_msgs", "ament_index_python"}
 # Interface packages a node may need without importing them: the recorder, player and bridge

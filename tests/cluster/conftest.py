@@ -1,0 +1,52 @@
+"""A two-node Ray cluster on this machine for the cluster tests, shared by the whole session
+(it takes ~7 s to start): every connection on 127.0.0.1, stopped through its handle."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from dataclasses import dataclass
+from typing import Any
+
+import pytest
+from haptic_bringup.cluster import LOOPBACK_ENV
+
+
+@dataclass
+class LocalCluster:
+    """`ray.cluster_utils.Cluster`: a head and one worker node, one CPU each (one robot
+    stack each); `add_worker` / `remove` change it (the node-loss tests)."""
+
+    cluster: Any
+
+    @property
+    def address(self) -> str:
+        return self.cluster.address
+
+    def add_worker(self, cpus: int = 1) -> Any:
+        return self.cluster.add_node(num_cpus=cpus)
+
+    def remove(self, node: Any) -> None:
+        self.cluster.remove_node(node, allow_graceful=False)
+
+    def workers(self) -> list[Any]:
+        return list(self.cluster.worker_nodes)
+
+
+@pytest.fixture(scope="session")
+def ray_cluster() -> Iterator[LocalCluster]:
+    from ray.cluster_utils import Cluster
+
+    os.environ.update(LOOPBACK_ENV)  # before Ray starts; children (the CLIs) inherit it
+    cluster = Cluster(initialize_head=True,
+                      head_node_args={"num_cpus": 1, "include_dashboard": False})
+    cluster.add_node(num_cpus=1)
+    cluster.wait_for_nodes()
+    try:
+        yield LocalCluster(cluster)
+    finally:
+        import ray
+
+        if ray.is_initialized():
+            ray.shutdown()
+        cluster.shutdown()

@@ -2,12 +2,18 @@
 
 from __future__ import annotations
 
+import os
 import sys
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from haptic_bringup.cluster import LOOPBACK_ENV
 from ros_harness import RosGraph
+
+# Ray reads it when it is imported, in every process: before any test imports Ray, so every
+# cluster a test starts (and every process it starts) keeps its sockets on 127.0.0.1
+os.environ.update(LOOPBACK_ENV)
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -3,13 +3,11 @@
 
 from __future__ import annotations
 
-import os
 from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
 import pytest
-from haptic_bringup.cluster import LOOPBACK_ENV
 
 
 @dataclass
@@ -22,6 +20,11 @@ class LocalCluster:
     @property
     def address(self) -> str:
         return self.cluster.address
+
+    @property
+    def session(self) -> str:
+        """The session name every one of its processes' command lines carries."""
+        return self.cluster.head_node.session_name
 
     def add_worker(self, cpus: int = 1) -> Any:
         return self.cluster.add_node(num_cpus=cpus)
@@ -37,7 +40,7 @@ class LocalCluster:
 def ray_cluster() -> Iterator[LocalCluster]:
     from ray.cluster_utils import Cluster
 
-    os.environ.update(LOOPBACK_ENV)  # before Ray starts; children (the CLIs) inherit it
+    # LOOPBACK_ENV is set by tests/conftest.py, before Ray is imported
     cluster = Cluster(initialize_head=True,
                       head_node_args={"num_cpus": 1, "include_dashboard": False})
     cluster.add_node(num_cpus=1)

@@ -3,6 +3,7 @@
     collect_dataset --out data/haptic_glances.h5 [--workers 2]
     collect_dataset --out data/haptic_glances.h5 --shard I/N [--workers 2]   # machine I of N
     collect_dataset --merge DIR [DIR ...] --out data/haptic_glances.h5
+    collect_dataset --out data/haptic_glances.h5 --ray auto [--workers N]  # over a Ray cluster
 
 Starts `--workers` copies of the robot stack (graph `glance`: sim + Cartesian controller +
 glance controller), each in its own leased ROS_DOMAIN_ID with a `dataset_collector` node,
@@ -18,6 +19,12 @@ row of the grid is there exactly once (or as identical copies) and that every di
 recorded for the same grid with the same code, configuration and versions (`provenance()`,
 kept in each directory's manifest.json), and assembles the same validated HDF5 a
 single-machine run writes. How-to: docs/dataset.md.
+
+On a Ray cluster (`--ray ADDRESS`, `auto` for the one on this machine; docs/cluster.md):
+`--workers` robot stacks (default: as many as the cluster has room for), one Ray actor each
+(haptic_bringup.cluster), record the rows, dealt to them as local workers get them; each row
+comes back to this machine, which writes its part file, so the parts directory, the resume and
+the assembled file are a local run's. A stack lost with its node gives its rows to the others.
 """
 
 from __future__ import annotations
@@ -139,14 +146,17 @@ def main(argv: list[str] | None = None) -> int:
                         help="assemble OUT from the parts directories of several machines")
     parser.add_argument("--graph", default="glance", help="robot-stack graph to start")
     parser.add_argument("--timeout", type=float, default=90.0, help="s per service call")
+    parser.add_argument("--ray", default=None, metavar="ADDRESS",
+                        help="record over the Ray cluster at ADDRESS (auto: this machine's); "
+                             "--workers is then the number of robot stacks on it")
     args = parser.parse_args(argv)
     if args.merge is not None:
         return _merge(args)
     out = Path(args.out)
-    workers = 2 if args.workers is None else args.workers
+    workers = (2 if args.ray is None else 0) if args.workers is None else args.workers
     try:
         spec = DatasetSpec.load(args.config)
-        if workers < 1:
+        if workers < 1 and not (args.ray and args.workers is None):
             raise DatasetError("--workers must be >= 1")
         shard = parse_shard(args.shard) if args.shard is not None else None
         rows = spec.rows()
@@ -168,7 +178,8 @@ def main(argv: list[str] | None = None) -> int:
           f"in {parts}", flush=True)
     t0 = time.monotonic()
     if todo:
-        code = _run_workers(todo, n_phi, args, workers, parts)
+        run = _run_ray if args.ray else _run_workers
+        code = run(todo, n_phi, args, workers, parts)
         if code:
             return code
     wall = time.monotonic() - t0
@@ -368,6 +379,43 @@ def _run_workers(todo, n_phi: int, args, workers: int, parts: Path) -> int:
 
     return run_stacks(make, n, len(todo) * n_phi, lambda: sum(w.done for w in stacks),
                       "collect_dataset", "glance", "rows on disk are kept")
+
+
+def _run_ray(todo, n_phi: int, args, workers: int, parts: Path) -> int:
+    """The rows over robot stacks on a Ray cluster; each part file written here."""
+    from ham_agent.dataset import save_row
+
+    from . import cluster
+
+    spec = DatasetSpec.load(args.config)
+    try:
+        cluster.connect(args.ray)
+        n = min(workers or max(1, cluster.room()), len(todo))
+        stacks = cluster.start_stacks(args.graph, n, str((parts / "logs").resolve()),
+                                      args.timeout, tool="collect_dataset")
+    except cluster.ClusterError as exc:
+        print(f"collect_dataset: error: {exc}", file=sys.stderr)
+        return 2
+    try:
+        hosts = ", ".join(f"{s.k}: {s.info['host']} ({s.info['node_ip']}, domain "
+                          f"{s.info['domain_id']})" for s in stacks)
+        print(f"collect_dataset: {n} robot stack(s) on the Ray cluster at {args.ray}: {hosts}",
+              flush=True)
+        info = parts / "sim_info.json"
+        if not info.exists():
+            import ray
+
+            _write_json(info, ray.get(stacks[0].actor.sim_info.remote()))
+
+        def on_row(row_key, row) -> None:
+            if not part_path(parts, *row_key).is_file():  # a row is written once
+                save_row(parts, spec, row)
+
+        return cluster.run_items(
+            stacks, todo, lambda actor, r: actor.record_row.remote(spec.__dict__, *r), on_row,
+            len(todo) * n_phi, "glance", "collect_dataset", per_item=lambda _r: n_phi)
+    finally:
+        cluster.stop_stacks(stacks)
 
 
 def _write(parts, spec: DatasetSpec, out: Path, meta: dict):

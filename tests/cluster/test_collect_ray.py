@@ -1,0 +1,116 @@
+"""collect_dataset over a two-node Ray cluster on this machine: the same part files and the
+same glances as a local run with as many workers; a node lost mid-recording loses and
+duplicates no row; every Ray socket stays on 127.0.0.1.
+
+"The same glances", not the same bytes: two local runs of the lockstep graph already differ
+(measured on this grid: identical outcomes and contact patterns, peak forces up to 2.8 N and
+glance end times up to 0.36 s sim apart; docs/cluster.md), so runs are compared as equal as
+two local runs are."""
+
+from __future__ import annotations
+
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from ham_agent.dataset import DatasetSpec, load_dataset
+from haptic_bringup.processes import resolve_executable
+from ray_sockets import ray_sockets, ray_sockets_off_loopback
+
+CONFIG = """\
+dataset:
+  zone: zone_1
+  objects: [cuboid, house]
+  x: {min: -0.4, max: 0.4, count: 3}
+  phi_over_pi: {min: -0.1, max: 0.1, count: 3}
+"""
+
+
+def assert_same_glances(a, b) -> None:
+    """Equal as two local runs are: outcomes, contact patterns (taxels over 0.05), peak force
+    within 4 N (run to run: up to 2.8 N measured), pad pose within 5 mm."""
+    np.testing.assert_array_equal(a.outcome, b.outcome)
+    np.testing.assert_array_equal(a.pressure > 0.05, b.pressure > 0.05)
+    np.testing.assert_allclose(a.peak_force, b.peak_force, atol=4.0)
+    np.testing.assert_allclose(a.sensor_pose[..., :3], b.sensor_pose[..., :3], atol=0.005)
+
+
+def _collect(cfg: Path, out: Path, *extra: str, timeout: float = 240) -> str:
+    cmd = [str(resolve_executable("haptic_bringup", "collect_dataset")), "--out", str(out),
+           "--config", str(cfg), *extra]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+    text = proc.stdout + proc.stderr
+    assert proc.returncode == 0, text
+    return text
+
+
+@pytest.fixture(scope="module")
+def local_run(tmp_path_factory) -> tuple[Path, Path]:
+    d = tmp_path_factory.mktemp("local")
+    cfg = d / "small.yaml"
+    cfg.write_text(CONFIG)
+    _collect(cfg, d / "small.h5", "--workers", "2")
+    return cfg, d / "small.h5"
+
+
+def test_a_ray_recording_is_the_local_recording(ray_cluster, local_run, tmp_path: Path) -> None:
+    cfg, local = local_run
+    out = tmp_path / "small.h5"
+    text = _collect(cfg, out, "--ray", ray_cluster.address, "--workers", "2")
+    assert "2 robot stack(s) on the Ray cluster" in text, text
+    # GCS, raylets, workers: found, so the next check bites (the driver's: the next test)
+    assert len(ray_sockets(ray_cluster.session)) >= 4
+    assert ray_sockets_off_loopback(ray_cluster.session) == []
+    a, b = load_dataset(local, expect=DatasetSpec.load(cfg)), load_dataset(out)
+    assert a.size == b.size == 18
+    assert_same_glances(a, b)
+    assert (a.outcome == 0).sum() >= 6  # real contacts, not an all-failed grid
+    for key in ("git_commit", "source_sha256", "mujoco", "simulator"):  # the same provenance
+        assert a.metadata[key] == b.metadata[key], key
+    parts = sorted(p.name for p in (out.parent / "small.h5.parts").glob("o*_x*.npz"))
+    assert parts == sorted(p.name for p in (local.parent / "small.h5.parts").glob("o*_x*.npz"))
+
+
+def test_a_node_lost_mid_recording_loses_and_duplicates_nothing(ray_cluster, local_run,
+                                                                tmp_path: Path) -> None:
+    cfg, local = local_run
+    extra = ray_cluster.add_worker()  # a third node: one stack on each of the three
+    out, parts = tmp_path / "small.h5", tmp_path / "small.h5.parts"
+    cmd = [str(resolve_executable("haptic_bringup", "collect_dataset")), "--out", str(out),
+           "--config", str(cfg), "--ray", ray_cluster.address, "--workers", "3"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        deadline = time.monotonic() + 180
+        while not list(parts.glob("o*_x*.npz")):  # every stack is mid-row now
+            assert proc.poll() is None and time.monotonic() < deadline, proc.stdout.read()
+            time.sleep(0.1)
+        # the driver too (a Ray process of its own), while it runs
+        assert ray_sockets_off_loopback(ray_cluster.session, (proc.pid,)) == []
+        ray_cluster.remove(extra)
+        text = proc.communicate(timeout=240)[0]
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, text
+    assert "lost" in text and "go to the 2 stack(s) left" in text, text
+    names = [p.name for p in parts.glob("o*_x*.npz")]
+    assert len(names) == len(set(names)) == 6 and not list(parts.glob(".*.tmp"))
+    ds = load_dataset(out, expect=DatasetSpec.load(cfg))
+    assert ds.size == 18
+    # the rows finished before the loss and those redone elsewhere: the same glances
+    assert_same_glances(ds, load_dataset(local))
+
+
+def test_a_wrong_address_is_a_clear_error(tmp_path: Path) -> None:
+    cfg = tmp_path / "small.yaml"
+    cfg.write_text(CONFIG)
+    cmd = [str(resolve_executable("haptic_bringup", "collect_dataset")), "--out",
+           str(tmp_path / "x.h5"), "--config", str(cfg), "--ray", "127.0.0.1:9"]
+    t0 = time.monotonic()
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert "no Ray cluster at '127.0.0.1:9'" in proc.stderr, proc.stderr
+    print(f"wrong address reported after {time.monotonic() - t0:.1f} s")
+    assert not list((tmp_path / "x.h5.parts").glob("o*_x*.npz"))

@@ -18,6 +18,7 @@
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <!-- torch (pip): installed from PyPI by requirements.txt / the Dockerfile (no rosdep key). -->
+  <!-- ray (pip): ham_train with a Ray address (ham_agent.train_ray), one Ray task per model; requirements-python.txt; local training needs none. -->
   <!-- gymnasium (pip), ap_gym (pip), sb3_contrib (pip), stable_baselines3 (pip): the task as an environment (ham_agent.envs) and a second learner; requirements-python.txt. -->
 
   <test_depend>python3-pytest</test_depend>

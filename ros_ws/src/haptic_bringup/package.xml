@@ -24,7 +24,7 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
   <!-- mujoco (pip): collect_dataset records its version. The graphs run haptic_sim, haptic_glance_controller and ham_agent nodes. -->
-  <!-- ray (pip): the cluster runs (`--ray ADDRESS`, haptic_bringup.cluster); local runs need none. -->
+  <!-- ray (pip): the cluster runs (a Ray address option, haptic_bringup.cluster); local runs need none. -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -26,6 +26,7 @@ setup(
             "graph_monitor = haptic_bringup.graph_monitor:main",
             "collect_dataset = haptic_bringup.collect:main",
             "ham_online_eval = haptic_bringup.online_eval:main",
+            "refine_cluster = haptic_bringup.refine_cluster:main",
             "driver_conformance = haptic_bringup.conformance:main",
             "wait_for_driver = haptic_bringup.wait_for_driver:main",
         ],

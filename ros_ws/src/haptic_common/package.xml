@@ -18,6 +18,7 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <!-- rosbags (pip: the typestore behind message definitions and bag QoS): requirements-python.txt. -->
+  <!-- ray (pip): joining a Ray cluster for the tools given a Ray address (haptic_common.ray_cluster); requirements-python.txt; imported only then. -->
 
   <test_depend>python3-pytest</test_depend>
 

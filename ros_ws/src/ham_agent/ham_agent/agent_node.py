@@ -75,7 +75,15 @@ from .dataset import DatasetError, load_dataset
 from .lookup import normalise_pressure
 from .model import HAM, HamConfig
 from .paths import default_dataset_path, default_models_dir
-from .refine import BestSnapshot, LiveRefiner, RefineConfig
+from .refine import (
+    EpisodeRecord,
+    Placement,
+    RefineCancelled,
+    RefineConfig,
+    RefineSession,
+    greedy_answer,
+    policy_episode,
+)
 from .train import ResumeError, TrainConfig, TrainingInterrupted, load_config, model_name, train
 
 R = ExecuteGlance.Result
@@ -375,18 +383,6 @@ class AgentNode(Node):
         g = self.run_glance(zone, x, phi)
         return msg_to_image(g.pressure) if g.outcome == R.SUCCESS else np.zeros((16, 16))
 
-    @torch.inference_mode()
-    def _answer(self, model: HAM, zone: str, n: int) -> int:
-        """A greedy identification with `model` (no belief published): the class index."""
-        state = model.begin(1)
-        for _ in range(n):
-            pose, _, _ = model.next_pose(state, greedy=True)
-            img = self._image(zone, float(pose[0, 0]), float(pose[0, 1]) * PHI_LIMIT)
-            p = normalise_pressure(torch.as_tensor(img, dtype=torch.float32).reshape(1, -1))
-            with inference_context(self.matmul.dtype):
-                state = model.step(state, p, pose)
-        return int(state.log_probs.argmax())
-
     def _on_refine(self, goal_handle) -> RefineHam.Result:
         import copy
 
@@ -419,106 +415,68 @@ class AgentNode(Node):
                                   "(simulation only)")
             base, meta = self.model(n)
             model, names = copy.deepcopy(base), [str(o) for o in meta["objects"]]
-            rng = np.random.default_rng(int(req.seed))
             out_dir = Path(req.output_dir) if req.output_dir else self.train_dir
             out_dir.mkdir(parents=True, exist_ok=True)
             out = out_dir / model_name(n, False)
-            refiner = LiveRefiner(model, cfg, seed=int(req.seed), matmul=self.matmul.dtype)
-            episodes, glances_used, right, running = 0, 0, 0, 0.0
-            every = int(req.validate_every) or VALIDATE_UPDATES
-            best, validated_at = BestSnapshot(), -1  # the updates last validated
-
-            def feedback(phase: str, accuracy: float = 0.0) -> None:
-                goal_handle.publish_feedback(RefineHam.Feedback(
-                    phase=phase, episodes=episodes, glances_used=glances_used,
-                    updates=refiner.updates, running_reward=running, accuracy=accuracy))
-
-            def draw(o: int, r: np.random.Generator) -> tuple[int, float, float, float]:
-                """A placement of object `o`: offsets and yaw uniform within the jitter."""
-                dx, dy = (float(v) for v in r.uniform(-jxy, jxy, 2))
-                return o, dx, dy, float(r.uniform(-jyaw, jyaw))
-
-            def score(placements: list[tuple[int, float, float, float]], phase: str) -> float:
-                """Greedy identifications of the model on `placements`: the accuracy."""
-                hits = 0
-                for i, (o, dx, dy, dyaw) in enumerate(placements, 1):
-                    self._place(names[o], req.zone, dx, dy, dyaw)
-                    hits += int(self._answer(model, req.zone, n) == o)
-                    feedback(phase, hits / i)
-                return hits / len(placements) if placements else float("nan")
-
-            def evaluate(phase: str) -> float:  # fresh placements from the refinement's stream
-                return score([draw(o, rng) for _ in range(int(req.eval_presentations))
-                              for o in range(len(names))], phase)
-
-            # fixed placements, drawn apart from the refinement's stream: every snapshot is
-            # scored on the same ones (the lockstep sim repeats a placement's glances)
-            vrng = np.random.default_rng([int(req.seed), 1])
-            validation = [draw(o, vrng) for _ in range(int(req.validation_presentations))
-                          for o in range(len(names))]
-
-            def validate() -> None:
-                """Score the model on the validation placements; a new best is the
-                checkpoint (so a cancel keeps the best so far)."""
-                nonlocal validated_at
-                accuracy = score(validation, "validate")
-                res.validation_glances += n * len(validation)
-                validated_at = refiner.updates
-                if best.offer(accuracy, refiner.updates, model):
-                    save_checkpoint(out, model, {**meta_out, "updates": refiner.updates})
-
-            res.accuracy_before = evaluate("eval_before")
+            session = RefineSession(
+                model, len(names), n, budget, cfg, jxy, jyaw, int(req.seed),
+                int(req.eval_presentations), int(req.validation_presentations),
+                int(req.validate_every) or VALIDATE_UPDATES, CHECKPOINT_UPDATES,
+                self.matmul.dtype)
+            validation = bool(session.validation)
             meta_out = {**meta, "refined": {"zone": req.zone, "budget": budget,
                                             "jitter_xy": jxy, "jitter_yaw": jyaw,
                                             "batch": cfg.batch, "lr": cfg.learning_rate,
                                             "seed": int(req.seed),
-                                            "accuracy_before": res.accuracy_before,
                                             "validation_presentations":
                                             int(req.validation_presentations),
-                                            "validate_every": every}}
-            if validation:
-                validate()
-            while glances_used + n <= budget:
-                if goal_handle.is_cancel_requested:
-                    cancelled = True
-                    break
-                o, dx, dy, dyaw = draw(int(rng.integers(len(names))), rng)
-                self._place(names[o], req.zone, dx, dy, dyaw)
-                ep, ok = refiner.episode(lambda x, phi: self._image(req.zone, x, phi), o, n)
-                episodes, glances_used, right = episodes + 1, glances_used + n, right + ok
-                running = float(ok) if episodes == 1 else 0.9 * running + 0.1 * float(ok)
-                updated = refiner.add(ep, o) is not None
-                feedback("refine")
-                if updated and validation and refiner.updates % every == 0:
-                    validate()
-                elif updated and not validation and refiner.updates % CHECKPOINT_UPDATES == 0:
-                    save_checkpoint(out, model, {**meta_out, "updates": refiner.updates})
-            res.episodes, res.glances_used, res.updates = episodes, glances_used, refiner.updates
-            res.train_accuracy = right / episodes if episodes else 0.0
+                                            "validate_every": session.validate_every,
+                                            "stacks": 1}}
+
+            def feedback(phase: str, accuracy: float = 0.0) -> None:
+                r = session.result
+                goal_handle.publish_feedback(RefineHam.Feedback(
+                    phase=phase, episodes=r.episodes, glances_used=r.glances_used,
+                    updates=session.refiner.updates, running_reward=session.running,
+                    accuracy=accuracy))
+
+            def checkpoint(m: HAM, updates: int) -> None:
+                before = session.result.accuracy_before
+                meta_out["refined"]["accuracy_before"] = before
+                save_checkpoint(out, m, {**meta_out, "updates": updates})
+
+            runner = _NodeRunner(self, req.zone, names, lambda: goal_handle.is_cancel_requested)
+            try:
+                r = session.run(runner, checkpoint, feedback,
+                                lambda: goal_handle.is_cancel_requested)
+            except RefineCancelled:
+                cancelled = True
+                r = session.result
+            res.accuracy_before = r.accuracy_before
+            res.episodes, res.glances_used, res.updates = r.episodes, r.glances_used, r.updates
+            res.train_accuracy, res.validation_glances = r.train_accuracy, r.validation_glances
             if cancelled:
-                kept = out.is_file() and (validation or refiner.updates >= CHECKPOINT_UPDATES)
-                res.message = (f"cancelled after {episodes} episodes ({refiner.updates} "
+                kept = out.is_file() and (validation or session.refiner.updates
+                                          >= CHECKPOINT_UPDATES)
+                res.message = (f"cancelled after {r.episodes} episodes ({r.updates} "
                                "updates)" + (f"; {'best-validated' if validation else 'last'}"
                                              f" checkpoint {out}" if kept else ""))
             else:
+                res.served_updates, res.accuracy_after = r.served_updates, r.accuracy_after
+                meta_out["refined"].update(accuracy_before=r.accuracy_before,
+                                           accuracy_after=r.accuracy_after)
                 if validation:
-                    if validated_at != refiner.updates:
-                        validate()  # the end point is a candidate too
-                    best.restore(model)
-                    res.served_updates, res.validation_accuracy = best.updates, best.score
-                    meta_out["refined"].update(validation_accuracy=best.score,
-                                               total_updates=refiner.updates)
-                else:
-                    res.served_updates = refiner.updates
-                res.accuracy_after = evaluate("eval_after")
-                meta_out["refined"]["accuracy_after"] = res.accuracy_after
+                    res.validation_accuracy = r.validation_accuracy
+                    meta_out["refined"].update(validation_accuracy=r.validation_accuracy,
+                                               total_updates=r.updates)
                 save_checkpoint(out, model, {**meta_out, "updates": res.served_updates})
                 self._models[n] = load_checkpoint(out)  # served as the file holds it
                 res.success, res.checkpoint = True, str(out)
-                chosen = (f"; validation ({len(validation)} placements): the snapshot after "
-                          f"{best.updates} updates, {best.score:.3f}" if validation else "")
-                res.message = (f"refined {n} glances with {glances_used} live glances "
-                               f"({episodes} episodes, {refiner.updates} updates) in "
+                chosen = (f"; validation ({len(session.validation)} placements): the snapshot "
+                          f"after {r.served_updates} updates, {r.validation_accuracy:.3f}"
+                          if validation else "")
+                res.message = (f"refined {n} glances with {r.glances_used} live glances "
+                               f"({r.episodes} episodes, {r.updates} updates) in "
                                f"{time.monotonic() - t0:.0f} s{chosen}: accuracy "
                                f"{res.accuracy_before:.3f} -> {res.accuracy_after:.3f}; "
                                f"serving {out}")
@@ -550,6 +508,38 @@ class AgentNode(Node):
         goal_handle.publish_feedback(IdentifyObject.Feedback(
             glances_done=done, glances_planned=planned, x=x, phi=phi, outcome=outcome,
             class_names=names, probabilities=probs.tolist()))
+
+
+class _NodeRunner:
+    """refine_ham's episodes on the node's own robot stack, one after another (a cancel
+    stops after the current episode)."""
+
+    def __init__(self, node: AgentNode, zone: str, names: list[str], cancelled) -> None:
+        self.node, self.zone, self.names, self.cancelled = node, zone, names, cancelled
+
+    def _glance(self, x: float, phi: float) -> np.ndarray:
+        return self.node._image(self.zone, x, phi)
+
+    def _place(self, p: Placement) -> None:
+        self.node._place(self.names[p.obj], self.zone, p.dx, p.dy, p.dyaw)
+
+    def episodes(self, model: HAM, jobs, done) -> list[EpisodeRecord]:
+        out = []
+        for job in jobs:
+            if out and self.cancelled():
+                raise RefineCancelled(len(out))
+            self._place(job.placement)
+            out.append(policy_episode(model, self._glance, job.noise, self.node.matmul.dtype))
+            done(len(out) - 1)
+        return out
+
+    def answers(self, model: HAM, placements, glances: int, done) -> list[int]:
+        out = []
+        for p in placements:
+            self._place(p)
+            out.append(greedy_answer(model, self._glance, glances, self.node.matmul.dtype))
+            done(len(out) - 1, out[-1])
+        return out
 
 
 def _wait(future, timeout: float) -> bool:

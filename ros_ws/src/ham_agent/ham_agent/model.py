@@ -148,10 +148,16 @@ class HAM(nn.Module):
         return F.log_softmax(self.classifier(h).float(), dim=-1)
 
     def sample_pose(self, mean: torch.Tensor, std: torch.Tensor,
-                    generator: torch.Generator | None) -> tuple[torch.Tensor, torch.Tensor]:
-        """A pose from N(mean, std), kept in [-1, 1]; returns (detached pose, log-density)."""
+                    generator: torch.Generator | None, noise: torch.Tensor | None = None
+                    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """A pose from N(mean, std), kept in [-1, 1]; returns (detached pose, log-density).
+        `noise`: the standard-normal draw to use (shape of `mean`) instead of drawing one
+        from `generator` (the same pose as that draw would give); clip mode only."""
         m, s = mean.detach(), std.detach()
-        pose = m + s * torch.randn(m.shape, generator=generator)
+        if noise is not None and self.config.out_of_range == "resample":
+            raise ValueError("a given noise draw needs out_of_range clip (resample draws more)")
+        eps = noise if noise is not None else torch.randn(m.shape, generator=generator)
+        pose = m + s * eps
         if self.config.out_of_range == "resample":
             pose = self._resample(pose, m, s, generator)
         pose = pose.clamp(-1.0, 1.0)
@@ -172,12 +178,13 @@ class HAM(nn.Module):
         return pose
 
     def propose(self, h: torch.Tensor, *, greedy: bool = False,
-                generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+                generator: torch.Generator | None = None, noise: torch.Tensor | None = None
+                ) -> tuple[torch.Tensor, torch.Tensor]:
         """The next pose (B, 2) from core state h, and its log-density (0 when greedy)."""
         mean, std = self.location(h.detach())
         if greedy:
             return mean.detach(), torch.zeros(h.shape[0])
-        return self.sample_pose(mean, std, generator)
+        return self.sample_pose(mean, std, generator, noise)
 
     def observe(self, pressure: torch.Tensor, pose: torch.Tensor,
                 state: tuple[torch.Tensor, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
@@ -192,15 +199,17 @@ class HAM(nn.Module):
         return EpisodeState(*self.initial_state(batch))
 
     def next_pose(self, state: EpisodeState, *, random_policy: bool = False,
-                  greedy: bool = False, generator: torch.Generator | None = None
+                  greedy: bool = False, generator: torch.Generator | None = None,
+                  noise: torch.Tensor | None = None
                   ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """The pose (B, 2) to glance at next (x, phi / 0.3 pi), its log-density (B,) (0 when
-        greedy or random) and the baseline's predicted reward (B,) from the same state."""
+        greedy or random) and the baseline's predicted reward (B,) from the same state.
+        `noise` (B, 2): the learned policy's standard-normal draw, given (sample_pose)."""
         if random_policy:
             b = state.h.shape[0]
             pose, lp = torch.rand((b, 2), generator=generator) * 2.0 - 1.0, torch.zeros(b)
         else:
-            pose, lp = self.propose(state.h, greedy=greedy, generator=generator)
+            pose, lp = self.propose(state.h, greedy=greedy, generator=generator, noise=noise)
         return pose, lp, self.baseline(state.h.detach()).squeeze(-1)
 
     def step(self, state: EpisodeState, pressure: torch.Tensor, pose: torch.Tensor, *,

@@ -25,35 +25,17 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from haptic_common.ray_cluster import LOOPBACK_ENV as LOOPBACK_ENV
+from haptic_common.ray_cluster import ClusterError as ClusterError
+from haptic_common.ray_cluster import connect as connect
+
 from .robot_stack import RobotStack
 
 STACK_CPUS = 1.0  # Ray CPUs a stack reserves (sim + 2 controllers + client: ~1.3 cores busy)
 READY_S = 120.0  # s for a stack to come up (graph start + discovery) before it is given up
 POLL_S = 0.2  # s between looks at the calls in flight
-# every Ray connection of a cluster on one machine stays on 127.0.0.1 (Ray otherwise swaps
-# 127.0.0.1 for the interface address); set before Ray starts: docs/cluster.md
-LOOPBACK_ENV = {"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"}
-
-
-class ClusterError(RuntimeError):
-    """The cluster cannot run the job: wrong address, no room, a node without the workspace."""
-
-
-def connect(address: str) -> None:
-    """Join the Ray cluster at `address` ('auto': the one on this machine) as a driver; a
-    ClusterError that says what to do if there is none."""
-    import ray
-
-    if ray.is_initialized():
-        return
-    try:
-        ray.init(address=address, logging_level="ERROR", log_to_driver=False,
-                 include_dashboard=False)
-    except (ConnectionError, ValueError, RuntimeError) as exc:
-        why = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise ClusterError(f"no Ray cluster at {address!r} ({why}); start one with "
-                           "`tools/ros_env.sh ray start --head` (docs/cluster.md) or pass "
-                           "the head's ADDRESS:PORT") from None
+# LOOPBACK_ENV, ClusterError and connect live in haptic_common.ray_cluster (ham_train
+# --ray joins clusters too); kept importable from here
 
 
 def room() -> int:
@@ -145,7 +127,7 @@ def stop_stacks(stacks: Sequence[Stack]) -> None:
 def run_items(stacks: list[Stack], items: Sequence[Any],
               call: Callable[[Any, Any], Any], on_result: Callable[[Any, Any], None],
               total: int, unit: str, tool: str, per_item: Callable[[Any], int] | None = None,
-              log: Callable[[str], None] | None = None) -> int:
+              log: Callable[[str], None] | None = None, progress: bool = True) -> int:
     """Run `call(actor, item)` (an object ref) for every item over `stacks`; `on_result(item,
     result)` once per item, in this process. A stack whose call fails (its node lost, its graph
     gone) is dropped and its items go to the others; 1 once no stack is left, 130 on Ctrl-C,
@@ -157,7 +139,8 @@ def run_items(stacks: list[Stack], items: Sequence[Any],
     for i, item in enumerate(items):
         stacks[i % len(stacks)].queue.append(item)
     finished = 0  # glances of the items already reported
-    bar = tqdm(total=total, unit=unit, smoothing=0.05, dynamic_ncols=True)
+    bar = tqdm(total=total, unit=unit, smoothing=0.05, dynamic_ncols=True,
+               disable=not progress)
     try:
         while True:
             live = [s for s in stacks if not s.dead]

@@ -44,6 +44,10 @@ class RobotStack:
         except ExecutableNotFound as exc:
             raise WorkspaceMissing(f"{socket.gethostname()}: {exc}") from None
         self.name, self.timeout, self.host = name, timeout, socket.gethostname()
+        if Path(graph).suffix in (".yaml", ".yml") and not Path(graph).is_file():
+            # a path on the driver's machine that this one does not see (find_graph's test)
+            raise StackFailure(f"robot stack {name} on {self.host}: no graph file {graph} on "
+                               "this machine (it must be on a filesystem every node sees)")
         self.lease = DomainLease()
         self.domain_id = self.lease.domain_id
         self.logs = Path(logs)
@@ -186,6 +190,68 @@ class RobotStack:
             self.glances += a.glances_used
             self.collector.placed = None
             return asdict(a)
+
+        return self._guard(run)
+
+    # ------------------------------------------------------------------ refinement
+    def _policy(self, model_cfg: dict[str, Any], state: dict[str, Any], version: int):
+        """The learner's model at `version` (built once per version: an update's episodes
+        share it)."""
+        if getattr(self, "_model_version", None) != version:
+            from ham_agent.model import HAM, HamConfig
+
+            model = HAM(HamConfig(**model_cfg))
+            model.load_state_dict(state)
+            self._model, self._model_version = model.eval(), version
+        return self._model
+
+    def _image_at(self, zone: str):
+        import numpy as np
+        from haptic_common.messages import msg_to_image
+        from haptic_msgs.action import ExecuteGlance
+
+        def glance(x: float, phi: float):
+            res = self.collector.glance_once(zone, x, phi)
+            self.glances += 1
+            if res.outcome != ExecuteGlance.Result.SUCCESS:
+                return np.zeros((16, 16), np.float32)
+            return msg_to_image(res.pressure)
+
+        return glance
+
+    def _placed(self, obj: str, zone: str, p: Any) -> None:
+        from ham_agent.collector_node import GraphFailure
+        from haptic_msgs.srv import PlaceObject
+
+        res = self.collector.call(self.collector.place, PlaceObject.Request(
+            object=obj, zone=zone, dx=p.dx, dy=p.dy, dyaw=p.dyaw))
+        if not res.success:
+            raise GraphFailure(f"placing {obj} in {zone}: {res.message}")
+        self.collector.placed = None
+
+    def refine_episode(self, model_cfg: dict[str, Any], state: dict[str, Any], version: int,
+                       zone: str, names: list[str], job: Any, matmul: str = "float32"):
+        """One sampled-policy episode of a refinement (ham_agent.refine.EpisodeJob): the
+        object placed, the glances where the policy sends them; an EpisodeRecord."""
+        from ham_agent.refine import policy_episode
+
+        def run():
+            self._placed(names[job.placement.obj], zone, job.placement)
+            return policy_episode(self._policy(model_cfg, state, version),
+                                  self._image_at(zone), job.noise, matmul)
+
+        return self._guard(run)
+
+    def refine_answer(self, model_cfg: dict[str, Any], state: dict[str, Any], version: int,
+                      zone: str, names: list[str], placement: Any, glances: int,
+                      matmul: str = "float32") -> int:
+        """A greedy identification of the placed object (a refinement's evaluation)."""
+        from ham_agent.refine import greedy_answer
+
+        def run() -> int:
+            self._placed(names[placement.obj], zone, placement)
+            return greedy_answer(self._policy(model_cfg, state, version),
+                                 self._image_at(zone), glances, matmul)
 
         return self._guard(run)
 

@@ -1,0 +1,217 @@
+"""`refine_cluster`: online refinement with N robot stacks on a Ray cluster.
+
+    refine_cluster --ray auto --workers 4 --zone zone_2 --glances 1 --budget 2000 \\
+                   --jitter 0.01,5 [--eval 10] [--validate 15] [--out DIR]
+
+The refinement `refine_ham` runs in the agent (ham_agent.refine.RefineSession: placements with
+jitter, REINFORCE every `--batch` episodes, validation snapshots, the best one kept), with each
+update's episodes and every evaluation's identifications spread over `--workers` robot stacks
+(sim + controllers, Ray actors: haptic_bringup.cluster) instead of glanced one by one on the
+agent's own. The learner is this process; each stack gets the current weights, places the
+object, glances where the policy sends it and returns the images; the learner replays every
+episode with gradients. The draws are made up front in a one-by-one run's order, so for the
+same seed the algorithm gives the same result for any number of stacks (1 included) on the
+same glances (tests/agent/test_refine_session.py); the simulator itself repeats glances only
+to within its run-to-run spread (docs/cluster.md).
+
+Writes OUT/ham_gNN.pt (the served snapshot, with the agent's `refined` metadata); a ham_agent
+started with `models_dir:=OUT` serves it. Exits 0 done, 1 the stacks failed, 2 bad arguments or
+no cluster, 130 on Ctrl-C (the best snapshot so far is kept).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+
+class ClusterRunner:
+    """ham_agent.refine.EpisodeRunner over robot-stack actors."""
+
+    def __init__(self, stacks: list, zone: str, names: list[str], matmul: str) -> None:
+        self.stacks, self.zone, self.names, self.matmul = stacks, zone, names, matmul
+        self.version = 0
+        self.per_stack = [0] * len(stacks)  # episodes each stack ran (for the summary)
+
+    def _weights(self, model) -> tuple[dict, Any]:
+        import ray
+
+        self.version += 1
+        state = {k: v.detach().clone() for k, v in model.state_dict().items()}
+        return model.config.to_dict(), ray.put(state)
+
+    def _run(self, items: list, call, done) -> list:
+        from . import cluster
+
+        out: list = [None] * len(items)
+
+        def on_result(item, result) -> None:
+            out[item[0]] = result
+            done(item[0], result)
+
+        code = cluster.run_items(self.stacks, list(enumerate(items)), call, on_result,
+                                 len(items), "item", "refine_cluster", progress=False)
+        if code == 130:
+            raise KeyboardInterrupt
+        if code:
+            raise RuntimeError("every robot stack is lost")
+        return out
+
+    def episodes(self, model, jobs, done) -> list:
+        cfg, ref = self._weights(model)
+        v = self.version
+
+        def call(actor, item):
+            return actor.refine_episode.remote(cfg, ref, v, self.zone, self.names, item[1],
+                                               self.matmul)
+
+        return self._run(list(jobs), call, lambda i, _r: done(i))
+
+    def answers(self, model, placements, glances: int, done) -> list[int]:
+        cfg, ref = self._weights(model)
+        v = self.version
+
+        def call(actor, item):
+            return actor.refine_answer.remote(cfg, ref, v, self.zone, self.names, item[1],
+                                              glances, self.matmul)
+
+        return self._run(list(placements), call, done)
+
+
+def parse_jitter(text: str) -> tuple[float, float]:
+    """'DXY_M,DYAW_DEG' -> (m, rad)."""
+    try:
+        xy, yaw = (float(v) for v in text.split(","))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"--jitter must be DXY_M,DYAW_DEG, got {text!r}") \
+            from exc
+    if not (math.isfinite(xy) and math.isfinite(yaw) and 0 <= xy <= 0.05 and 0 <= yaw <= 180):
+        raise argparse.ArgumentTypeError(f"--jitter must be in [0, 0.05] m and [0, 180] deg, "
+                                         f"got {text!r}")
+    return xy, math.radians(yaw)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="refine_cluster", description=__doc__.split("\n")[0])
+    parser.add_argument("--ray", required=True, metavar="ADDRESS",
+                        help="the Ray cluster (auto: the one on this machine)")
+    parser.add_argument("--workers", type=int, default=0,
+                        help="robot stacks on the cluster (0: as many as it has room for)")
+    parser.add_argument("--zone", default="zone_2")
+    parser.add_argument("--glances", type=int, default=1, help="the model: ham_gNN")
+    parser.add_argument("--budget", type=int, default=2000, help="live glances")
+    parser.add_argument("--jitter", type=parse_jitter, default=(0.01, math.radians(5.0)),
+                        metavar="DXY_M,DYAW_DEG", help="placement jitter (default 0.01,5)")
+    parser.add_argument("--batch", type=int, default=0, help="episodes per update (0: 8)")
+    parser.add_argument("--lr", type=float, default=0.0, help="Adam learning rate (0: 1e-3)")
+    parser.add_argument("--eval", type=int, default=10,
+                        help="greedy identifications per object before and after")
+    parser.add_argument("--validate", type=int, default=15,
+                        help="fixed validation placements per object (0: serve the last)")
+    parser.add_argument("--validate-every", type=int, default=25)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--models", default="", help="checkpoints (default: the shipped ones)")
+    parser.add_argument("--out", required=True, help="directory of the refined checkpoint")
+    parser.add_argument("--graph", default="glance", help="each stack's graph")
+    parser.add_argument("--timeout", type=float, default=90.0, help="s per glance")
+    args = parser.parse_args(argv)
+    from ham_agent.arithmetic import resolve_matmul
+    from ham_agent.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+    from ham_agent.paths import default_models_dir
+    from ham_agent.refine import RefineConfig, RefineSession
+    from ham_agent.train import model_name
+    from haptic_common.zones import ZoneConfig
+    from tqdm import tqdm
+
+    from . import cluster
+
+    try:
+        if args.zone not in ZoneConfig.load().zones:
+            raise ValueError(f"unknown zone {args.zone!r}")
+        for name in ("workers", "batch", "eval", "validate", "seed"):
+            if getattr(args, name) < 0:
+                raise ValueError(f"--{name} must be >= 0")
+        if not args.validate_every > 0:
+            raise ValueError("--validate-every must be >= 1")
+        src = Path(args.models) if args.models else default_models_dir()
+        model, meta = load_checkpoint(src / model_name(args.glances, False))
+        names = [str(o) for o in meta["objects"]]
+        cfg = RefineConfig(batch=args.batch or RefineConfig.batch,
+                           learning_rate=args.lr or RefineConfig.learning_rate)
+        matmul = resolve_matmul("auto").dtype
+        session = RefineSession(model, len(names), args.glances, args.budget, cfg,
+                                args.jitter[0], args.jitter[1], args.seed, args.eval,
+                                args.validate, args.validate_every, 10, matmul)
+        cluster.connect(args.ray)
+        n = args.workers or max(1, cluster.room())
+        stacks = cluster.start_stacks(args.graph, n, str(Path(args.out).resolve() / "logs"),
+                                      args.timeout, tool="refine_cluster")
+    except (ValueError, CheckpointError, OSError, cluster.ClusterError) as exc:
+        print(f"refine_cluster: error: {exc}", file=sys.stderr)
+        return 2
+    out = Path(args.out) / model_name(args.glances, False)
+    per_eval = args.eval * len(names) * args.glances
+    total = (args.budget // args.glances) * args.glances + 2 * per_eval
+    meta_out = {**meta, "refined": {"zone": args.zone, "budget": args.budget,
+                                    "jitter_xy": args.jitter[0], "jitter_yaw": args.jitter[1],
+                                    "batch": cfg.batch, "lr": cfg.learning_rate,
+                                    "seed": args.seed, "validation_presentations": args.validate,
+                                    "validate_every": args.validate_every, "stacks": n,
+                                    "ray": args.ray}}
+    bar = tqdm(total=total, unit="glance", desc="refine_cluster", dynamic_ncols=True)
+    glances_done = [0]
+
+    def feedback(phase: str, accuracy: float) -> None:
+        if phase != "validate":
+            glances_done[0] += args.glances
+            bar.update(min(glances_done[0], total) - bar.n)
+        post = {"phase": phase, "updates": session.refiner.updates}
+        post["accuracy" if phase != "refine" else "reward"] = (
+            f"{accuracy:.3f}" if phase != "refine" else f"{session.running:.3f}")
+        bar.set_postfix(post, refresh=False)
+
+    def checkpoint(m, updates: int) -> None:
+        meta_out["refined"]["accuracy_before"] = session.result.accuracy_before
+        save_checkpoint(out, m, {**meta_out, "updates": updates})
+
+    hosts = ", ".join(f"{s.k}: {s.info['host']} ({s.info['node_ip']})" for s in stacks)
+    print(f"refine_cluster: {n} robot stack(s) on the Ray cluster at {args.ray}: {hosts}",
+          flush=True)
+    t0 = time.monotonic()
+    try:
+        r = session.run(ClusterRunner(stacks, args.zone, names, matmul), checkpoint, feedback)
+    except KeyboardInterrupt:
+        bar.close()
+        print(f"refine_cluster: interrupted; {'kept ' + str(out) if out.is_file() else ''}",
+              file=sys.stderr)
+        return 130
+    except RuntimeError as exc:
+        bar.close()
+        print(f"refine_cluster: {exc}", file=sys.stderr)
+        return 1
+    finally:
+        cluster.stop_stacks(stacks)
+    bar.close()
+    meta_out["refined"].update(accuracy_before=r.accuracy_before,
+                               accuracy_after=r.accuracy_after, total_updates=r.updates)
+    if session.validation:
+        meta_out["refined"]["validation_accuracy"] = r.validation_accuracy
+    save_checkpoint(out, model, {**meta_out, "updates": r.served_updates})
+    measured = (f"accuracy {r.accuracy_before:.3f} -> {r.accuracy_after:.3f} ({args.eval} "
+                "greedy identifications per object)" if args.eval else "accuracy not measured")
+    print(f"refine_cluster: {measured}, {r.glances_used} glances, {r.episodes} episodes, "
+          f"{r.updates} updates on {n} stack(s) in {time.monotonic() - t0:.0f} s, training "
+          f"accuracy {r.train_accuracy:.3f}; checkpoint {out}", flush=True)
+    if session.validation:
+        print(f"refine_cluster: served the snapshot after {r.served_updates} of {r.updates} "
+              f"updates (validation {r.validation_accuracy:.3f} on {args.validate} placements "
+              f"per object, {r.validation_glances} glances)", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

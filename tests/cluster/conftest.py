@@ -26,8 +26,9 @@ class LocalCluster:
         """The session name every one of its processes' command lines carries."""
         return self.cluster.head_node.session_name
 
-    def add_worker(self, cpus: int = 1) -> Any:
-        return self.cluster.add_node(num_cpus=cpus)
+    def add_worker(self, cpus: int = 1, **node_args: Any) -> Any:
+        """A node more (`env_vars`: its raylet's environment overrides)."""
+        return self.cluster.add_node(num_cpus=cpus, **node_args)
 
     def remove(self, node: Any) -> None:
         self.cluster.remove_node(node, allow_graceful=False)

@@ -114,3 +114,28 @@ def test_a_wrong_address_is_a_clear_error(tmp_path: Path) -> None:
     assert "no Ray cluster at '127.0.0.1:9'" in proc.stderr, proc.stderr
     print(f"wrong address reported after {time.monotonic() - t0:.1f} s")
     assert not list((tmp_path / "x.h5.parts").glob("o*_x*.npz"))
+
+
+def test_a_node_without_the_workspace_and_a_full_cluster_are_clear_errors(
+        ray_cluster, local_run, tmp_path: Path) -> None:
+    cfg, _ = local_run
+    exe = str(resolve_executable("haptic_bringup", "collect_dataset"))
+    out = tmp_path / "x.h5"
+    proc = subprocess.run([exe, "--out", str(out), "--config", str(cfg), "--ray",
+                           ray_cluster.address, "--workers", "5"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert "room for 2 robot stack(s)" in proc.stderr and "asked for 5" in proc.stderr
+
+    # a node whose environment has no built workspace (what `ray start` outside
+    # tools/ros_env.sh gives): its stack refuses to start, naming the node
+    bare = ray_cluster.add_worker(env_vars={"AMENT_PREFIX_PATH": "/nonexistent"})
+    try:
+        proc = subprocess.run([exe, "--out", str(out), "--config", str(cfg), "--ray",
+                               ray_cluster.address, "--workers", "3"],
+                              capture_output=True, text=True, timeout=240)
+    finally:
+        ray_cluster.remove(bare)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert "WorkspaceMissing" in proc.stderr and "haptic_launch" in proc.stderr, proc.stderr
+    assert not list(out.parent.glob("x.h5.parts/o*_x*.npz"))

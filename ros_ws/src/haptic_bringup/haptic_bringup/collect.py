@@ -397,14 +397,24 @@ def _run_ray(todo, n_phi: int, args, workers: int, parts: Path) -> int:
         print(f"collect_dataset: error: {exc}", file=sys.stderr)
         return 2
     try:
+        import ray
+
+        mine = provenance()
+        for s, theirs in zip(stacks, ray.get([s.actor.provenance.remote() for s in stacks]),
+                             strict=True):
+            diff = provenance_diff(mine, theirs)
+            if diff:
+                print(f"collect_dataset: error: robot stack {s.k} on {s.info['host']} "
+                      f"({s.info['node_ip']}) records with other code/config/versions than "
+                      f"this machine ({'; '.join(diff)}): check out and build the same commit "
+                      "on every node", file=sys.stderr)
+                return 2
         hosts = ", ".join(f"{s.k}: {s.info['host']} ({s.info['node_ip']}, domain "
                           f"{s.info['domain_id']})" for s in stacks)
         print(f"collect_dataset: {n} robot stack(s) on the Ray cluster at {args.ray}: {hosts}",
               flush=True)
         info = parts / "sim_info.json"
         if not info.exists():
-            import ray
-
             _write_json(info, ray.get(stacks[0].actor.sim_info.remote()))
 
         def on_row(row_key, row) -> None:

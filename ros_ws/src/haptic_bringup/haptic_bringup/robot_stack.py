@@ -109,6 +109,13 @@ class RobotStack:
         return {"name": self.name, "host": self.host, "pid": os.getpid(),
                 "domain_id": self.domain_id, "graph_log": str(self.graph_log_path)}
 
+    def provenance(self) -> dict[str, Any]:
+        """The code, configuration and versions this machine records with (collect_dataset's
+        provenance): a driver refuses stacks whose machine differs from its own."""
+        from .collect import provenance
+
+        return provenance()
+
     def glances_done(self) -> int:
         """Glances of the call running so far (a progress poll, from another thread)."""
         return self.glances

@@ -11,6 +11,19 @@ worker runs is written to OUT/graph.yaml (and OUT/world.yaml with `--noise`). Re
 OUT/results.csv (one row per identification), table.md (beside the paper's figures),
 accuracy.png, summary.json; answers are appended to OUT/answers.jsonl as they come, so a rerun
 with the same options resumes. Protocol and tables: ham_agent.online_eval.
+
+    ham_online_eval --out DIR --ray auto          # robot stacks over the Ray cluster here
+    ham_online_eval --out DIR --ray HEAD:6379 --workers 8
+
+With `--ray ADDRESS` (`auto`: the cluster `ray start` made on this machine) the same plan runs
+on `--workers` robot stacks spread over the cluster's nodes (default: as many as its free CPUs
+hold), each stack getting the presentations a local worker would (haptic_bringup.cluster):
+the answers are a local run's, up to the rounding-sized spread of the probabilities between
+any two runs; everything is written on this machine as above. Each stack runs
+OUT/graph.yaml (and OUT/world.yaml, `--models`), so with nodes on other machines OUT and
+`--models` must be on a filesystem every node sees at the same path: a stack that cannot read
+its graph fails naming the file, and the run exits 2. A stack lost mid-run gives its
+presentations to the others.
 """
 
 from __future__ import annotations
@@ -18,6 +31,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import signal
 import sys
 import threading
 import time
@@ -197,8 +211,10 @@ def run(args) -> int:
         jitter = Jitter.parse(args.jitter) if args.jitter else Jitter()
         glances = parse_glances(args.glances)
         noise = parse_noise(args.noise) if args.noise else None
-        if args.workers < 1:
+        if args.workers is not None and args.workers < 1:
             raise EvalError(f"--workers must be >= 1, got {args.workers}")
+        if args.ray is not None and not args.ray.strip():
+            raise EvalError("--ray needs an ADDRESS (HOST:PORT) or auto")
         if args.policy not in ("greedy", "sample"):
             raise EvalError(f"--policy must be greedy or sample, got {args.policy!r}")
         if args.models and not any(Path(args.models).glob("ham_g*.pt")):
@@ -219,15 +235,26 @@ def run(args) -> int:
     except (EvalError, CheckpointError, ValueError, OSError) as exc:
         print(f"ham_online_eval: error: {exc}", file=sys.stderr)
         return 2
+    todo = [p for p in presentations if p.index not in done]
+    if args.ray is not None and todo:
+        from .cluster import ClusterError, connect
+
+        try:
+            connect(args.ray)
+        except ClusterError as exc:
+            print(f"ham_online_eval: error: {exc}", file=sys.stderr)
+            return 2
     world = write_world(out, noise) if noise is not None else None
     graph = write_graph(out, args, world)
-    todo = [p for p in presentations if p.index not in done]
     print(f"ham_online_eval: {len(presentations)} identifications (glances {glances}, "
           f"{args.trials} trials x {args.presentations} presentations x {len(objects)} objects) "
           f"in {args.zone}, jitter {jitter}, policy {args.policy}; {len(done)} already in {out}",
           flush=True)
     lock = threading.Lock()
     t0 = time.monotonic()
+    where: dict[str, object] = {"workers": args.workers or 2}
+    if args.ray is not None:
+        where = {"ray": args.ray, "workers": args.workers}
     if todo:
         answers_file = open(out / "answers.jsonl", "a")  # noqa: SIM115
 
@@ -238,7 +265,10 @@ def run(args) -> int:
                 answers_file.flush()
 
         try:
-            code = _run_workers(todo, graph, out, on_answer, args, lock, done)
+            if args.ray is not None:
+                code = _run_ray(todo, graph, out, on_answer, args, done, where)
+            else:
+                code = _run_workers(todo, graph, out, on_answer, args, lock, done)
         finally:
             answers_file.close()
         if code:
@@ -249,7 +279,7 @@ def run(args) -> int:
              f"{math.degrees(jitter.dyaw):g} deg, policy {args.policy}"
              + (f", noise {args.noise}" if args.noise else ""))
     summary = write_outputs(out, rows, {**_options(args), "wall_s_this_run": round(wall, 1),
-                                        "workers": args.workers}, title)
+                                        **where}, title)
     print(table(summary))
     print(f"ham_online_eval: wrote {out}/results.csv, table.md, accuracy.png, summary.json; "
           f"this run {len(todo)} identifications in {wall:.0f} s", flush=True)
@@ -257,7 +287,7 @@ def run(args) -> int:
 
 
 def _run_workers(todo, graph: Path, out: Path, on_answer, args, lock, done) -> int:
-    n = min(args.workers, len(todo))
+    n = min(args.workers or 2, len(todo))
     start = len(done)
 
     def answered() -> int:
@@ -267,6 +297,49 @@ def _run_workers(todo, graph: Path, out: Path, on_answer, args, lock, done) -> i
     code = run_stacks(lambda k: Worker(k, todo[k::n], graph, out, on_answer, args.timeout), n,
                       len(todo), answered, "ham_online_eval", "identification",
                       "the answers so far are kept")
+    missing = [p.index for p in todo if p.index not in done]
+    if code == 0 and missing:
+        print(f"ham_online_eval: {len(missing)} presentations got no answer (first "
+              f"{missing[0]}); rerun to resume", file=sys.stderr)
+        return 1
+    return code
+
+
+def _run_ray(todo, graph: Path, out: Path, on_answer, args, done, where: dict) -> int:
+    """The presentations over robot stacks on the Ray cluster (connected); `where` gets the
+    stacks' count and hosts. 2 if the stacks cannot start, else as _run_workers."""
+    from . import cluster
+
+    n = min(args.workers or max(1, cluster.room()), len(todo))
+    where["workers"] = n
+
+    def on_term(_signum, _frame) -> None:
+        raise KeyboardInterrupt  # run_items stops on it, the stacks are stopped below
+
+    old = signal.signal(signal.SIGTERM, on_term)
+    stacks: list = []
+    try:
+        try:
+            stacks = cluster.start_stacks(str(graph), n, str(out / "logs"), args.timeout,
+                                          tool="ham_online_eval")
+        except cluster.ClusterError as exc:
+            print(f"ham_online_eval: error: {exc}", file=sys.stderr)
+            return 2
+        where["hosts"] = [s.info.get("host", "?") for s in stacks]
+        print(f"ham_online_eval: {n} robot stack(s) on the Ray cluster at {args.ray}: "
+              + ", ".join(f"{s.info.get('host', '?')} (domain {s.info.get('domain_id', '?')})"
+                          for s in stacks), flush=True)
+        code = cluster.run_items(
+            stacks, todo, call=lambda actor, p: actor.identify.remote(asdict(p), args.timeout),
+            on_result=lambda p, a: on_answer(Answer(**a)),
+            total=sum(p.glances for p in todo), unit="glance", tool="ham_online_eval",
+            per_item=lambda p: p.glances)
+    except KeyboardInterrupt:
+        print("ham_online_eval: stopped; rerun the same command to resume", file=sys.stderr)
+        code = 130
+    finally:
+        cluster.stop_stacks(stacks)
+        signal.signal(signal.SIGTERM, old)
     missing = [p.index for p in todo if p.index not in done]
     if code == 0 and missing:
         print(f"ham_online_eval: {len(missing)} presentations got no answer (first "
@@ -292,7 +365,12 @@ def main(argv: list[str] | None = None) -> int:
                         help="tactile noise: per-taxel Gaussian std, dead taxels, gain spread")
     parser.add_argument("--models", default="", help="checkpoints (default: the shipped ones)")
     parser.add_argument("--seed", type=int, default=0, help="jitter, sampling and noise seed")
-    parser.add_argument("--workers", type=int, default=2, help="robot stacks side by side")
+    parser.add_argument("--workers", type=int, default=None,
+                        help="robot stacks side by side (default 2); with --ray, over the "
+                             "cluster (default: as many as its free CPUs hold)")
+    parser.add_argument("--ray", default=None, metavar="ADDRESS",
+                        help="run the robot stacks on the Ray cluster at ADDRESS (HOST:PORT, "
+                             "or auto: the one on this machine)")
     parser.add_argument("--timeout", type=float, default=300.0,
                         help="s per identification before a worker gives up")
     parser.add_argument("--quick", action="store_true",

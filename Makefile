@@ -42,8 +42,9 @@ dataset: build
 	$(RUN) collect_dataset --out $(DATASET) --parts out/haptic_glances.parts
 
 # One HAM per glance count 1..10, learned and random-pose policies, into ham_agent/models/.
+# `make models RAY=auto` (or RAY=HEAD:PORT): one Ray task per model on that cluster instead.
 models: build
-	$(RUN) ham_train --all --jobs 2 --out ros_ws/src/ham_agent/models
+	$(RUN) ham_train --all $(if $(RAY),--ray $(RAY),--jobs 2) --out ros_ws/src/ham_agent/models
 
 # Dataset atlas, learning curves and the policy's glance heat map (docs/).
 plots: build

@@ -4,6 +4,8 @@
     ham_train --all                          # 1..10 glances, learned and random-pose policies
     ham_train --glances 4 --random-policy    # the random-pose baseline of the same architecture
     ham_train --glances 2 4 --jobs 2         # several models, in parallel processes
+    ham_train --all --ray auto               # one Ray task per model on this machine's
+                                             # cluster (or --ray HEAD:PORT): train_ray.py
     ham_train --glances 3 --noise 0.02,4,0.1 --out DIR  # through tactile defects (augment.py)
     ham_train --glances 1 --jitter-x 0.1 --jitter-yaw 5 --out DIR  # for placements off by
                                              # +-1 cm along x and +-5 deg (augment.py)
@@ -624,6 +626,17 @@ EPILOG = """interrupting and resuming:
   torch version) is refused; --restart discards it. Models whose checkpoint and metrics
   were made with the same inputs are skipped (--restart retrains them), so a rerun of
   --all (make models) after an interrupt only finishes what was left.
+
+on a Ray cluster (--ray ADDRESS; auto: the one `ray start` made on this machine):
+  The models left to train (after the same checks; with none left the cluster is not
+  joined) run as Ray tasks, one per model (training.threads CPUs each, as many at once as
+  the cluster has room for); --jobs does not apply and is refused. Each task gets the
+  dataset and this machine's resume file of its model, if any; its checkpoint and metrics
+  (or, on Ctrl-C, its resume file) come back and are written here where a local run writes
+  them, so a local rerun finds them finished or resumes them. training.matmul auto is
+  resolved on each worker's CPU. A task whose node is lost runs again from the same inputs
+  (the same result). Ctrl-C stops the running tasks between two steps and keeps their
+  state; a second one cancels at once.
 """
 
 
@@ -649,7 +662,12 @@ def main(argv: list[str] | None = None) -> int:
                         help="checkpoint file (one model) or directory (several); default: "
                              "the package's models/")
     parser.add_argument("--jobs", type=int, default=1,
-                        help="models trained in parallel processes (one CPU thread each)")
+                        help="models trained in parallel processes (one CPU thread each); "
+                             "not with --ray")
+    parser.add_argument("--ray", default=None, metavar="ADDRESS",
+                        help="train the models as Ray tasks on the cluster at ADDRESS (auto: "
+                             "this machine's), one per model; files written here as a local "
+                             "run writes them")
     parser.add_argument("--restart", action="store_true",
                         help="discard resume files and retrain finished models: start over")
     parser.add_argument("--noise", default=None, metavar="TACTILE_STD,DEAD_TAXELS,GAIN_STD",
@@ -663,6 +681,9 @@ def main(argv: list[str] | None = None) -> int:
                              "episode (ham_agent.augment.yaw_images)")
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
+    if args.ray is not None and args.jobs != 1:
+        parser.error("--jobs does not apply with --ray: the cluster runs one task per model, "
+                     "as many at once as it has CPUs for")
     noise: dict[str, Any] = {}
     if args.noise is not None:
         try:
@@ -688,7 +709,8 @@ def main(argv: list[str] | None = None) -> int:
     several = len(tcs) > 1
     for setting in dict.fromkeys(tc.matmul for tc in tcs):
         choice = resolve_matmul(setting)
-        print(f"ham_train: matmul {choice.dtype} ({choice.reason})", flush=True)
+        where = "; on --ray each worker resolves it on its own CPU" if args.ray else ""
+        print(f"ham_train: matmul {choice.dtype} ({choice.reason}{where})", flush=True)
     out_dir = Path(args.out) if args.out and (several or Path(args.out).is_dir()) \
         else default_models_dir()
 
@@ -720,8 +742,20 @@ def main(argv: list[str] | None = None) -> int:
         todo.append(tc)
 
     stopped: list[str] = []
+    errors: list[str] = []
     try:
-        if args.jobs > 1 and len(todo) > 1:
+        if args.ray is not None and todo:
+            from haptic_common.ray_cluster import ClusterError
+
+            from .train_ray import train_on_ray
+
+            try:
+                train_on_ray(args.ray, ds, model_cfg, todo, target, args.restart,
+                             not args.no_progress, stopped, errors)
+            except ClusterError as exc:
+                print(f"ham_train: error: {exc}", file=sys.stderr)
+                return 2
+        elif args.jobs > 1 and len(todo) > 1:
             _run_pool(args.jobs, ds, model_cfg, todo, target, args.restart, stopped)
         else:
             for i, tc in enumerate(todo):
@@ -738,6 +772,9 @@ def main(argv: list[str] | None = None) -> int:
     except ResumeError as exc:
         print(f"ham_train: error: {exc}", file=sys.stderr)
         return 2
+    if errors:
+        print("\n".join(errors + stopped), file=sys.stderr)
+        return 1
     if stopped:
         print("\n".join(stopped), file=sys.stderr)
         if several:

@@ -16,7 +16,14 @@ from ham_agent.dataset import load_dataset
 from ham_agent.lookup import PHI_SCALE, GlanceTable, normalise_pressure
 from ham_agent.model import HamConfig
 from ham_agent.synthetic import make_synthetic
-from ham_agent.train import AUGMENT_FIELDS, TrainConfig, Trainer, fingerprint, main
+from ham_agent.train import (
+    ARITHMETIC_FIELDS,
+    AUGMENT_FIELDS,
+    TrainConfig,
+    Trainer,
+    fingerprint,
+    main,
+)
 
 
 def test_each_defect_does_what_the_simulator_does_and_failed_glances_stay_blank() -> None:
@@ -67,7 +74,9 @@ def test_the_trainer_reads_augmented_glances_and_the_fingerprint_knows(tmp_path:
     # off (the default) leaves the fields out: models trained before them still match
     fp_clean = fingerprint("d", HamConfig(), TrainConfig(glances=2))
     assert not any(k.startswith("noise_") for k in fp_clean["training"])
-    assert set(fp_clean["training"]) == set(asdict(TrainConfig())) - set(AUGMENT_FIELDS)
+    # (the matmul dtype is arithmetic, never an input: ham_agent.arithmetic)
+    assert set(fp_clean["training"]) == (set(asdict(TrainConfig())) - set(AUGMENT_FIELDS)
+                                         - set(ARITHMETIC_FIELDS))
     fp = fingerprint("d", HamConfig(), noisy.tc)["training"]
     assert fp["noise_tactile_std"] == 0.05 and fp["noise_dead_taxels"] == 8
 

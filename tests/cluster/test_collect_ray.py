@@ -4,11 +4,13 @@ duplicates no row; every Ray socket stays on 127.0.0.1.
 
 "The same glances", not the same bytes: two local runs of the lockstep graph already differ
 (measured on this grid: identical outcomes and contact patterns, peak forces up to 2.8 N and
-glance end times up to 0.36 s sim apart; docs/cluster.md), so runs are compared as equal as
-two local runs are."""
+glance end times up to 0.36 s sim apart; after a resume a row starts from a fresh arm and a
+borderline glance can change its outcome; docs/cluster.md), so runs are compared as closely
+as two runs of the graph agree."""
 
 from __future__ import annotations
 
+import signal
 import subprocess
 import time
 from pathlib import Path
@@ -29,12 +31,18 @@ dataset:
 
 
 def assert_same_glances(a, b) -> None:
-    """Equal as two local runs are: outcomes, contact patterns (taxels over 0.05), peak force
-    within 4 N (run to run: up to 2.8 N measured), pad pose within 5 mm."""
-    np.testing.assert_array_equal(a.outcome, b.outcome)
-    np.testing.assert_array_equal(a.pressure > 0.05, b.pressure > 0.05)
-    np.testing.assert_allclose(a.peak_force, b.peak_force, atol=4.0)
-    np.testing.assert_allclose(a.sensor_pose[..., :3], b.sensor_pose[..., :3], atol=0.005)
+    """Agreeing as two runs of the graph agree: outcomes on at least 90 % of the glances (a
+    borderline glance, a rim just touched, may flip when the arm comes from elsewhere, as
+    after a resume), and where the outcomes agree the contact patterns (taxels over 0.05) on
+    99 % of the taxels, the pad position within 5 mm and the peak force within 1 N at the
+    median (run to run: up to 2.8 N on one glance)."""
+    same = a.outcome == b.outcome
+    assert same.mean() >= 0.9, (a.outcome, b.outcome)
+    contact = (a.pressure > 0.05) == (b.pressure > 0.05)
+    assert contact[same].mean() >= 0.99, contact[same].mean()
+    np.testing.assert_allclose(a.sensor_pose[..., :3][same], b.sensor_pose[..., :3][same],
+                               atol=0.005)
+    assert np.median(np.abs(a.peak_force - b.peak_force)[same]) <= 1.0
 
 
 def _collect(cfg: Path, out: Path, *extra: str, timeout: float = 240) -> str:
@@ -56,10 +64,28 @@ def local_run(tmp_path_factory) -> tuple[Path, Path]:
 
 
 def test_a_ray_recording_is_the_local_recording(ray_cluster, local_run, tmp_path: Path) -> None:
+    """Stopped with SIGTERM after its first row, then resumed: the rows of both runs make the
+    local recording."""
     cfg, local = local_run
-    out = tmp_path / "small.h5"
+    out, parts = tmp_path / "small.h5", tmp_path / "small.h5.parts"
+    cmd = [str(resolve_executable("haptic_bringup", "collect_dataset")), "--out", str(out),
+           "--config", str(cfg), "--ray", ray_cluster.address, "--workers", "2"]
+    first = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        deadline = time.monotonic() + 180
+        while not list(parts.glob("o*_x*.npz")):
+            assert first.poll() is None and time.monotonic() < deadline, first.stdout.read()
+            time.sleep(0.1)
+        first.send_signal(signal.SIGTERM)
+        text = first.communicate(timeout=60)[0]
+    finally:
+        if first.poll() is None:
+            first.kill()
+    assert first.returncode == 130 and "rerun to resume" in text, text
+    done = len(list(parts.glob("o*_x*.npz")))
+    assert 1 <= done < 6 and not out.exists()
     text = _collect(cfg, out, "--ray", ray_cluster.address, "--workers", "2")
-    assert "2 robot stack(s) on the Ray cluster" in text, text
+    assert f"{done}/6 rows on disk" in text and "2 robot stack(s) on the Ray cluster" in text
     # GCS, raylets, workers: found, so the next check bites (the driver's: the next test)
     assert len(ray_sockets(ray_cluster.session)) >= 4
     assert ray_sockets_off_loopback(ray_cluster.session) == []

@@ -19,9 +19,11 @@ from the call that finished it. Nothing is written on the workers' machines but 
 
 from __future__ import annotations
 
+import contextlib
+import signal
 import sys
 from collections import deque
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -36,6 +38,20 @@ READY_S = 120.0  # s for a stack to come up (graph start + discovery) before it 
 POLL_S = 0.2  # s between looks at the calls in flight
 # LOOPBACK_ENV, ClusterError and connect live in haptic_common.ray_cluster (ham_train
 # --ray joins clusters too); kept importable from here
+
+
+@contextlib.contextmanager
+def sigterm_as_interrupt() -> Iterator[None]:
+    """While active, SIGTERM raises KeyboardInterrupt as Ctrl-C does: a driver stopped either
+    way stops its stacks and keeps what was finished (run_items returns 130)."""
+    def on_term(_signum, _frame) -> None:
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGTERM, on_term)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
 
 
 def room() -> int:

@@ -184,7 +184,8 @@ def main(argv: list[str] | None = None) -> int:
             return code
     wall = time.monotonic() - t0
     rate = len(todo) * n_phi / wall if todo and wall > 0 else 0.0
-    last_run = {"wall_s": round(wall, 1), "workers": workers, "glances": len(todo) * n_phi}
+    last_run = {"wall_s": round(wall, 1), "workers": workers, "glances": len(todo) * n_phi,
+                **({"ray": args.ray} if args.ray else {})}
     manifest = _update_manifest(parts, last_run=last_run, host=socket.gethostname(),
                                 finished=_now())
     if shard:
@@ -383,8 +384,6 @@ def _run_workers(todo, n_phi: int, args, workers: int, parts: Path) -> int:
 
 def _run_ray(todo, n_phi: int, args, workers: int, parts: Path) -> int:
     """The rows over robot stacks on a Ray cluster; each part file written here."""
-    from ham_agent.dataset import save_row
-
     from . import cluster
 
     spec = DatasetSpec.load(args.config)
@@ -396,9 +395,19 @@ def _run_ray(todo, n_phi: int, args, workers: int, parts: Path) -> int:
     except cluster.ClusterError as exc:
         print(f"collect_dataset: error: {exc}", file=sys.stderr)
         return 2
-    try:
-        import ray
+    with cluster.sigterm_as_interrupt():
+        return _record_on(stacks, todo, n_phi, spec, args, parts)
 
+
+def _record_on(stacks, todo, n_phi: int, spec: DatasetSpec, args, parts: Path) -> int:
+    """collect_dataset --ray's rows on `stacks` (started): checked, recorded, stopped."""
+    import ray
+    from ham_agent.dataset import save_row
+
+    from . import cluster
+
+    n = len(stacks)
+    try:
         mine = provenance()
         for s, theirs in zip(stacks, ray.get([s.actor.provenance.remote() for s in stacks]),
                              strict=True):

@@ -31,7 +31,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import signal
 import sys
 import threading
 import time
@@ -313,33 +312,31 @@ def _run_ray(todo, graph: Path, out: Path, on_answer, args, done, where: dict) -
     n = min(args.workers or max(1, cluster.room()), len(todo))
     where["workers"] = n
 
-    def on_term(_signum, _frame) -> None:
-        raise KeyboardInterrupt  # run_items stops on it, the stacks are stopped below
-
-    old = signal.signal(signal.SIGTERM, on_term)
     stacks: list = []
-    try:
+    with cluster.sigterm_as_interrupt():
         try:
-            stacks = cluster.start_stacks(str(graph), n, str(out / "logs"), args.timeout,
-                                          tool="ham_online_eval")
-        except cluster.ClusterError as exc:
-            print(f"ham_online_eval: error: {exc}", file=sys.stderr)
-            return 2
-        where["hosts"] = [s.info.get("host", "?") for s in stacks]
-        print(f"ham_online_eval: {n} robot stack(s) on the Ray cluster at {args.ray}: "
-              + ", ".join(f"{s.info.get('host', '?')} (domain {s.info.get('domain_id', '?')})"
-                          for s in stacks), flush=True)
-        code = cluster.run_items(
-            stacks, todo, call=lambda actor, p: actor.identify.remote(asdict(p), args.timeout),
-            on_result=lambda p, a: on_answer(Answer(**a)),
-            total=sum(p.glances for p in todo), unit="glance", tool="ham_online_eval",
-            per_item=lambda p: p.glances)
-    except KeyboardInterrupt:
-        print("ham_online_eval: stopped; rerun the same command to resume", file=sys.stderr)
-        code = 130
-    finally:
-        cluster.stop_stacks(stacks)
-        signal.signal(signal.SIGTERM, old)
+            try:
+                stacks = cluster.start_stacks(str(graph), n, str(out / "logs"), args.timeout,
+                                              tool="ham_online_eval")
+            except cluster.ClusterError as exc:
+                print(f"ham_online_eval: error: {exc}", file=sys.stderr)
+                return 2
+            where["hosts"] = [s.info.get("host", "?") for s in stacks]
+            print(f"ham_online_eval: {n} robot stack(s) on the Ray cluster at {args.ray}: "
+                  + ", ".join(f"{s.info.get('host', '?')} (domain "
+                              f"{s.info.get('domain_id', '?')})" for s in stacks), flush=True)
+            code = cluster.run_items(
+                stacks, todo,
+                call=lambda actor, p: actor.identify.remote(asdict(p), args.timeout),
+                on_result=lambda p, a: on_answer(Answer(**a)),
+                total=sum(p.glances for p in todo), unit="glance", tool="ham_online_eval",
+                per_item=lambda p: p.glances)
+        except KeyboardInterrupt:
+            print("ham_online_eval: stopped; rerun the same command to resume",
+                  file=sys.stderr)
+            code = 130
+        finally:
+            cluster.stop_stacks(stacks)
     missing = [p.index for p in todo if p.index not in done]
     if code == 0 and missing:
         print(f"ham_online_eval: {len(missing)} presentations got no answer (first "

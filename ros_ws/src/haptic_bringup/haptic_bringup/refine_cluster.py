@@ -183,7 +183,9 @@ def main(argv: list[str] | None = None) -> int:
           flush=True)
     t0 = time.monotonic()
     try:
-        r = session.run(ClusterRunner(stacks, args.zone, names, matmul), checkpoint, feedback)
+        with cluster.sigterm_as_interrupt():
+            r = session.run(ClusterRunner(stacks, args.zone, names, matmul), checkpoint,
+                            feedback)
     except KeyboardInterrupt:
         bar.close()
         print(f"refine_cluster: interrupted; {'kept ' + str(out) if out.is_file() else ''}",

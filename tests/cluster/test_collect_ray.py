@@ -54,6 +54,14 @@ def _collect(cfg: Path, out: Path, *extra: str, timeout: float = 240) -> str:
     return text
 
 
+def _first_row(proc: subprocess.Popen, parts: Path, timeout: float = 180) -> None:
+    """Until the running `proc` has written its first part file."""
+    deadline = time.monotonic() + timeout
+    while not list(parts.glob("o*_x*.npz")):
+        assert proc.poll() is None and time.monotonic() < deadline, proc.stdout.read()
+        time.sleep(0.1)
+
+
 @pytest.fixture(scope="module")
 def local_run(tmp_path_factory) -> tuple[Path, Path]:
     d = tmp_path_factory.mktemp("local")
@@ -72,10 +80,7 @@ def test_a_ray_recording_is_the_local_recording(ray_cluster, local_run, tmp_path
            "--config", str(cfg), "--ray", ray_cluster.address, "--workers", "2"]
     first = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
-        deadline = time.monotonic() + 180
-        while not list(parts.glob("o*_x*.npz")):
-            assert first.poll() is None and time.monotonic() < deadline, first.stdout.read()
-            time.sleep(0.1)
+        _first_row(first, parts)
         first.send_signal(signal.SIGTERM)
         text = first.communicate(timeout=60)[0]
     finally:
@@ -108,10 +113,7 @@ def test_a_node_lost_mid_recording_loses_and_duplicates_nothing(ray_cluster, loc
            "--config", str(cfg), "--ray", ray_cluster.address, "--workers", "3"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
-        deadline = time.monotonic() + 180
-        while not list(parts.glob("o*_x*.npz")):  # every stack is mid-row now
-            assert proc.poll() is None and time.monotonic() < deadline, proc.stdout.read()
-            time.sleep(0.1)
+        _first_row(proc, parts)  # every stack is mid-row now
         # the driver too (a Ray process of its own), while it runs
         assert ray_sockets_off_loopback(ray_cluster.session, (proc.pid,)) == []
         ray_cluster.remove(extra)

@@ -38,7 +38,7 @@ def test_a_refinement_over_two_stacks(ray_cluster, tmp_path: Path) -> None:
 def test_bad_arguments_change_nothing(tmp_path: Path) -> None:
     exe = str(resolve_executable("haptic_bringup", "refine_cluster"))
     for extra, why in ((["--zone", "zone_9"], "zone_9"), (["--glances", "11"], "ham_g11"),
-                       (["--jitter", "0.5,5"], "--jitter")):
+                       (["--jitter", "0.5,5"], "jitter must be in")):
         proc = subprocess.run([exe, "--ray", "127.0.0.1:9", "--out", str(tmp_path), *extra],
                               capture_output=True, text=True, timeout=60)
         assert proc.returncode == 2 and why in proc.stderr, proc.stderr

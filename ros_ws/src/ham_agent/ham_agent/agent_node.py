@@ -76,6 +76,7 @@ from .lookup import normalise_pressure
 from .model import HAM, HamConfig
 from .paths import default_dataset_path, default_models_dir
 from .refine import (
+    MAX_JITTER_XY,
     EpisodeRecord,
     Placement,
     RefineCancelled,
@@ -102,7 +103,6 @@ VALIDATE_UPDATES = 25  # refine_ham: validation every this many updates (a goal'
 MAX_PRESENTATIONS = 100  # refine_ham: eval and validation placements per object (drawn up
 # front; each costs `glances` glances per evaluation or validation)
 PLACE_TIMEOUT_S = 10.0  # s wall for a sim/place_object answer
-MAX_JITTER_XY = 0.05  # m: refine_ham's placement jitter beyond this could leave the zone
 
 
 class RefineError(RuntimeError):

@@ -34,6 +34,7 @@ from .arithmetic import inference_context
 from .lookup import normalise_pressure
 from .model import HAM, Episode, Losses, ham_loss
 
+MAX_JITTER_XY = 0.05  # m: placement jitter beyond this could leave the zone
 # (x, phi [rad]) -> the 16x16 pressure image of the glance there (all zero for a failed one)
 Glance = Callable[[float, float], np.ndarray]
 
@@ -277,6 +278,9 @@ class RefineSession:
                              f"glances), got {self.budget}")
         if self.validate_every < 1 or self.checkpoint_every < 1:
             raise ValueError("validate_every and checkpoint_every must be >= 1")
+        if not (0.0 <= self.jitter_xy <= MAX_JITTER_XY and 0.0 <= self.jitter_yaw <= np.pi):
+            raise ValueError(f"jitter must be in [0, {MAX_JITTER_XY}] m and [0, pi] rad, got "
+                             f"{self.jitter_xy}, {self.jitter_yaw}")
         self.refiner = LiveRefiner(self.model, self.cfg, seed=self.seed, matmul=self.matmul)
         self.rng = np.random.default_rng(self.seed)
         vrng = np.random.default_rng([self.seed, 1])  # apart from the refinement's stream

@@ -39,8 +39,9 @@ def parse_jitter(text: str) -> tuple[float, float]:
     return xy, math.radians(yaw)
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="refine_cli", description=__doc__.split("\n")[0])
+def add_session_arguments(parser: argparse.ArgumentParser) -> None:
+    """The refinement's own options (RefineSession's), shared with haptic_bringup's
+    refine_cluster."""
     parser.add_argument("--zone", default="zone_2")
     parser.add_argument("--glances", type=int, default=1,
                         help="the model: ham_gNN (default 1: the one the other zone's jitter "
@@ -58,6 +59,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--validate-every", type=int, default=0,
                         help="updates between validations (0: 25)")
     parser.add_argument("--seed", type=int, default=0)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="refine_cli", description=__doc__.split("\n")[0])
+    add_session_arguments(parser)
     parser.add_argument("--out", default="", help="checkpoints (default: the node's train_dir)")
     parser.add_argument("--timeout", type=float, default=6 * 3600.0, help="s for the goal")
     args, ros_args = parser.parse_known_args(argv)

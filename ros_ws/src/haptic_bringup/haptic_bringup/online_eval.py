@@ -296,6 +296,11 @@ def _run_workers(todo, graph: Path, out: Path, on_answer, args, lock, done) -> i
     code = run_stacks(lambda k: Worker(k, todo[k::n], graph, out, on_answer, args.timeout), n,
                       len(todo), answered, "ham_online_eval", "identification",
                       "the answers so far are kept")
+    return _all_answered(code, todo, done)
+
+
+def _all_answered(code: int, todo, done) -> int:
+    """`code`, or 1 if the run ended well but a presentation got no answer."""
     missing = [p.index for p in todo if p.index not in done]
     if code == 0 and missing:
         print(f"ham_online_eval: {len(missing)} presentations got no answer (first "
@@ -337,12 +342,7 @@ def _run_ray(todo, graph: Path, out: Path, on_answer, args, done, where: dict) -
             code = 130
         finally:
             cluster.stop_stacks(stacks)
-    missing = [p.index for p in todo if p.index not in done]
-    if code == 0 and missing:
-        print(f"ham_online_eval: {len(missing)} presentations got no answer (first "
-              f"{missing[0]}); rerun to resume", file=sys.stderr)
-        return 1
-    return code
+    return _all_answered(code, todo, done)
 
 
 def main(argv: list[str] | None = None) -> int:

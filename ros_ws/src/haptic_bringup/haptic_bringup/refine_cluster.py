@@ -22,11 +22,12 @@ no cluster, 130 on Ctrl-C (the best snapshot so far is kept).
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import time
 from pathlib import Path
 from typing import Any
+
+from ham_agent.refine_cli import add_session_arguments
 
 
 class ClusterRunner:
@@ -82,43 +83,22 @@ class ClusterRunner:
         return self._run(list(placements), call, done)
 
 
-def parse_jitter(text: str) -> tuple[float, float]:
-    """'DXY_M,DYAW_DEG' -> (m, rad)."""
-    try:
-        xy, yaw = (float(v) for v in text.split(","))
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"--jitter must be DXY_M,DYAW_DEG, got {text!r}") \
-            from exc
-    if not (math.isfinite(xy) and math.isfinite(yaw) and 0 <= xy <= 0.05 and 0 <= yaw <= 180):
-        raise argparse.ArgumentTypeError(f"--jitter must be in [0, 0.05] m and [0, 180] deg, "
-                                         f"got {text!r}")
-    return xy, math.radians(yaw)
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="refine_cluster", description=__doc__.split("\n")[0])
     parser.add_argument("--ray", required=True, metavar="ADDRESS",
                         help="the Ray cluster (auto: the one on this machine)")
     parser.add_argument("--workers", type=int, default=0,
                         help="robot stacks on the cluster (0: as many as it has room for)")
-    parser.add_argument("--zone", default="zone_2")
-    parser.add_argument("--glances", type=int, default=1, help="the model: ham_gNN")
-    parser.add_argument("--budget", type=int, default=2000, help="live glances")
-    parser.add_argument("--jitter", type=parse_jitter, default=(0.01, math.radians(5.0)),
-                        metavar="DXY_M,DYAW_DEG", help="placement jitter (default 0.01,5)")
-    parser.add_argument("--batch", type=int, default=0, help="episodes per update (0: 8)")
-    parser.add_argument("--lr", type=float, default=0.0, help="Adam learning rate (0: 1e-3)")
-    parser.add_argument("--eval", type=int, default=10,
-                        help="greedy identifications per object before and after")
-    parser.add_argument("--validate", type=int, default=15,
-                        help="fixed validation placements per object (0: serve the last)")
-    parser.add_argument("--validate-every", type=int, default=25)
-    parser.add_argument("--seed", type=int, default=0)
+    add_session_arguments(parser)
     parser.add_argument("--models", default="", help="checkpoints (default: the shipped ones)")
     parser.add_argument("--out", required=True, help="directory of the refined checkpoint")
     parser.add_argument("--graph", default="glance", help="each stack's graph")
     parser.add_argument("--timeout", type=float, default=90.0, help="s per glance")
     args = parser.parse_args(argv)
+    for name in ("workers", "glances", "budget", "batch", "eval", "seed", "validate",
+                 "validate_every"):
+        if getattr(args, name) < 0:
+            parser.error(f"--{name.replace('_', '-')} must be >= 0")
     from ham_agent.arithmetic import resolve_matmul
     from ham_agent.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
     from ham_agent.paths import default_models_dir
@@ -132,11 +112,6 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.zone not in ZoneConfig.load().zones:
             raise ValueError(f"unknown zone {args.zone!r}")
-        for name in ("workers", "batch", "eval", "validate", "seed"):
-            if getattr(args, name) < 0:
-                raise ValueError(f"--{name} must be >= 0")
-        if not args.validate_every > 0:
-            raise ValueError("--validate-every must be >= 1")
         src = Path(args.models) if args.models else default_models_dir()
         model, meta = load_checkpoint(src / model_name(args.glances, False))
         names = [str(o) for o in meta["objects"]]
@@ -145,7 +120,8 @@ def main(argv: list[str] | None = None) -> int:
         matmul = resolve_matmul("auto").dtype
         session = RefineSession(model, len(names), args.glances, args.budget, cfg,
                                 args.jitter[0], args.jitter[1], args.seed, args.eval,
-                                args.validate, args.validate_every, 10, matmul)
+                                args.validate,
+                                args.validate_every or RefineSession.validate_every, 10, matmul)
         cluster.connect(args.ray)
         n = args.workers or max(1, cluster.room())
         stacks = cluster.start_stacks(args.graph, n, str(Path(args.out).resolve() / "logs"),
@@ -160,7 +136,7 @@ def main(argv: list[str] | None = None) -> int:
                                     "jitter_xy": args.jitter[0], "jitter_yaw": args.jitter[1],
                                     "batch": cfg.batch, "lr": cfg.learning_rate,
                                     "seed": args.seed, "validation_presentations": args.validate,
-                                    "validate_every": args.validate_every, "stacks": n,
+                                    "validate_every": session.validate_every, "stacks": n,
                                     "ray": args.ray}}
     bar = tqdm(total=total, unit="glance", desc="refine_cluster", dynamic_ncols=True)
     glances_done = [0]

@@ -33,7 +33,9 @@ from haptic_common.ray_cluster import connect as connect
 
 from .robot_stack import RobotStack
 
-STACK_CPUS = 1.0  # Ray CPUs a stack reserves (sim + 2 controllers + client: ~1.3 cores busy)
+# Ray CPUs a stack reserves: one a stack, so `ray start --num-cpus` is the stacks a node runs
+# (a stack alone used 1.6-1.8 of 2 cores: README, "Throughput"; docs/cluster.md)
+STACK_CPUS = 1.0
 READY_S = 120.0  # s for a stack to come up (graph start + discovery) before it is given up
 POLL_S = 0.2  # s between looks at the calls in flight
 # LOOPBACK_ENV, ClusterError and connect live in haptic_common.ray_cluster (ham_train

@@ -154,8 +154,12 @@ def run_items(stacks: list[Stack], items: Sequence[Any],
     from tqdm import tqdm
 
     say = log or (lambda text: print(f"{tool}: {text}", file=sys.stderr, flush=True))
+    live = [s for s in stacks if not s.dead]  # stacks lost in an earlier call stay lost
+    if not live:
+        say("no robot stack is left; rerun to resume")
+        return 1
     for i, item in enumerate(items):
-        stacks[i % len(stacks)].queue.append(item)
+        live[i % len(live)].queue.append(item)
     finished = 0  # glances of the items already reported
     bar = tqdm(total=total, unit=unit, smoothing=0.05, dynamic_ncols=True,
                disable=not progress)

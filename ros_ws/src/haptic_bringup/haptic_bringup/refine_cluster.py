@@ -36,7 +36,6 @@ class ClusterRunner:
     def __init__(self, stacks: list, zone: str, names: list[str], matmul: str) -> None:
         self.stacks, self.zone, self.names, self.matmul = stacks, zone, names, matmul
         self.version = 0
-        self.per_stack = [0] * len(stacks)  # episodes each stack ran (for the summary)
 
     def _weights(self, model) -> tuple[dict, Any]:
         import ray

@@ -45,7 +45,7 @@ class RobotStack:
             raise WorkspaceMissing(f"{socket.gethostname()}: {exc}") from None
         self.name, self.timeout, self.host = name, timeout, socket.gethostname()
         if Path(graph).suffix in (".yaml", ".yml") and not Path(graph).is_file():
-            # a path on the driver's machine that this one does not see (find_graph's test)
+            # a path on the driver's machine that this one does not see
             raise StackFailure(f"robot stack {name} on {self.host}: no graph file {graph} on "
                                "this machine (it must be on a filesystem every node sees)")
         self.lease = DomainLease()
@@ -141,14 +141,12 @@ class RobotStack:
 
     def place(self, obj: str, zone: str, dx: float = 0.0, dy: float = 0.0,
               dyaw: float = 0.0) -> None:
-        from haptic_msgs.srv import PlaceObject
+        from ham_agent.refine import Placement
 
         def place() -> None:
-            res = self.collector.call(self.collector.place, PlaceObject.Request(
-                object=obj, zone=zone, dx=dx, dy=dy, dyaw=dyaw))
-            if not res.success:
-                raise StackFailure(self._failure(f"placing {obj} in {zone}: {res.message}"))
-            self.collector.placed = (obj, zone) if (dx, dy, dyaw) == (0.0, 0.0, 0.0) else None
+            self._placed(obj, zone, Placement(-1, dx, dy, dyaw))
+            if (dx, dy, dyaw) == (0.0, 0.0, 0.0):  # record_row need not place it again
+                self.collector.placed = (obj, zone)
 
         self._guard(place)
 
@@ -227,6 +225,7 @@ class RobotStack:
         return glance
 
     def _placed(self, obj: str, zone: str, p: Any) -> None:
+        """`obj` in `zone` at placement `p`'s offsets (sim/place_object)."""
         from ham_agent.collector_node import GraphFailure
         from haptic_msgs.srv import PlaceObject
 

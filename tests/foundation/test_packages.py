@@ -18,11 +18,11 @@ PY_PACKAGES = sorted(p.parent.name for p in SRC.glob("*/setup.py"))
 WORKSPACE = {p.parent.name for p in SRC.glob("*/package.xml")}
 # Python import -> rosdep key (pip-only packages have none: they must be named in a comment)
 ROSDEP = {"numpy": "python3-numpy", "yaml": "python3-yaml", "h5py": "python3-h5py",
-          "tqdm": "python3-tqdm", "matplotlib": "python3-matplotlib", "PIL": "python3-pil"}
+          "tqdm": "python3-tqdm", "serial": "python3-serial", "matplotlib": "python3-matplotlib", "PIL": "python3-pil"}
 PIP_ONLY = {"mujoco", "torch", "rosbags", "mcap", "foxglove", "gymnasium", "ap_gym",
             "sb3_contrib", "stable_baselines3", "ray"}
 ROS = {"rclpy", "builtin_interfaces", "std_msgs", "sensor_msgs", "geometry_msgs", "std_srvs",
-       "rosgraph_msgs", "action_msgs", "ament_index_python"}
+       "rosgraph_msgs", "action_msgs", "ament_index_python", "diagnostic_msgs"}
 # Interface packages a node may need without importing them: the recorder, player and bridge
 # load message classes by type name (haptic_common.interfaces.message_class).
 INTERFACES = {"haptic_msgs", "tf2_msgs"}

@@ -8,6 +8,7 @@ find_package(std_msgs REQUIRED)
 find_package(geometry_msgs REQUIRED)
 find_package(sensor_msgs REQUIRED)
 find_package(action_msgs REQUIRED)
+find_package(diagnostic_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/JointImpedanceCommand.msg"
@@ -24,7 +25,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "action/IdentifyObject.action"
   "action/TrainHam.action"
   "action/RefineHam.action"
-  DEPENDENCIES builtin_interfaces std_msgs geometry_msgs sensor_msgs action_msgs
+  DEPENDENCIES builtin_interfaces std_msgs geometry_msgs sensor_msgs action_msgs diagnostic_msgs
 )
 
 ament_export_dependencies(rosidl_default_runtime)

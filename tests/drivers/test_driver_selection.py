@@ -1,5 +1,6 @@
 """`haptic_launch GRAPH --driver sim|mock|external` swaps the graph's driver node; external
-waits for a driver you run and fails naming the silent topic; graphs/robot.yaml is whole."""
+waits for a driver you run and fails naming the silent topic; graphs/robot.yaml runs the real
+drivers, and `--emulate` points them at the emulators, on ports of their own per domain."""
 
 from __future__ import annotations
 
@@ -34,12 +35,45 @@ def test_a_graph_without_a_driver_role_is_refused() -> None:
         select_driver(load_graph("demo"), "gazebo")
 
 
-def test_the_robot_graph_has_adapters_controllers_and_agent_but_no_driver() -> None:
-    names = [n.name for n in load_graph("robot").nodes]
+def test_the_external_robot_graph_has_adapters_controllers_and_agent_but_no_driver() -> None:
+    names = [n.name for n in load_graph("robot_external").nodes]
     assert names == ["wait_for_driver", "myrmex_adapter", "ft_adapter",
                      "cartesian_impedance_controller", "glance_controller", "ham_agent"]
-    for cmd in commands("robot"):
+    for cmd in commands("robot_external"):
         assert "sim_node" not in cmd and "mock_driver" not in cmd
+
+
+def test_the_robot_graph_runs_the_three_real_drivers() -> None:
+    names = [n.name for n in load_graph("robot").nodes]
+    assert names == ["fri_driver", "netft_driver", "myrmex_driver", "myrmex_adapter",
+                     "ft_adapter", "cartesian_impedance_controller", "glance_controller",
+                     "ham_agent"]
+    for cmd in commands("robot"):
+        assert "sim_node" not in cmd and "haptic_emulator" not in cmd
+        assert "port:=" not in cmd  # the lab's addresses come from the drivers' YAML files
+
+
+def test_emulate_starts_the_emulator_first_and_points_the_drivers_at_it(tmp_path) -> None:
+    from haptic_bringup.emulation import endpoints, with_emulator
+
+    graph = with_emulator(load_graph("robot"), 17)
+    e = endpoints(17)
+    assert graph.nodes[0].name == "haptic_emulator"
+    assert graph.nodes[0].parameters == {
+        "address": "127.0.0.1", "fri_remote_port": e["fri_port"],
+        "netft_rdt_port": e["rdt_port"], "netft_http_port": e["http_port"],
+        "myrmex_link": "/tmp/haptic_myrmex_17"}
+    by_name = {n.name: n for n in graph.nodes}
+    assert by_name["fri_driver"].parameters == {"address": "127.0.0.1", "port": 20170}
+    assert by_name["netft_driver"].parameters == {"address": "127.0.0.1", "rdt_port": 20171,
+                                                  "http_port": 20172}
+    assert by_name["myrmex_driver"].parameters == {"device": "/tmp/haptic_myrmex_17"}
+    assert [n.name for n in graph.nodes[1:]] == [n.name for n in load_graph("robot").nodes]
+    assert endpoints(18)["fri_port"] != e["fri_port"]  # another domain, other ports
+    with pytest.raises(GraphError, match="role: device"):
+        with_emulator(load_graph("demo"), 0)
+    printed = commands("robot", "--emulate", "--domain-id", "17")
+    assert "/haptic_emulator " in printed[0] and len(printed) == 9
 
 
 def test_external_waits_for_a_driver_run_elsewhere(ros_graph) -> None:

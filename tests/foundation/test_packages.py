@@ -18,7 +18,8 @@ PY_PACKAGES = sorted(p.parent.name for p in SRC.glob("*/setup.py"))
 WORKSPACE = {p.parent.name for p in SRC.glob("*/package.xml")}
 # Python import -> rosdep key (pip-only packages have none: they must be named in a comment)
 ROSDEP = {"numpy": "python3-numpy", "yaml": "python3-yaml", "h5py": "python3-h5py",
-          "tqdm": "python3-tqdm", "serial": "python3-serial", "matplotlib": "python3-matplotlib", "PIL": "python3-pil"}
+          "tqdm": "python3-tqdm", "serial": "python3-serial",
+          "matplotlib": "python3-matplotlib", "PIL": "python3-pil"}
 PIP_ONLY = {"mujoco", "torch", "rosbags", "mcap", "foxglove", "gymnasium", "ap_gym",
             "sb3_contrib", "stable_baselines3", "ray"}
 ROS = {"rclpy", "builtin_interfaces", "std_msgs", "sensor_msgs", "geometry_msgs", "std_srvs",

@@ -17,12 +17,14 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>haptic_msgs</exec_depend>
   <exec_depend>haptic_common</exec_depend>
   <exec_depend>haptic_description</exec_depend>
   <exec_depend>ham_agent</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-serial</exec_depend>
   <!-- mujoco (pip, through haptic_description's kinematics): requirements.txt / the Dockerfile. -->
 
   <test_depend>python3-pytest</test_depend>

@@ -3,7 +3,7 @@ from glob import glob
 from setuptools import find_packages, setup
 
 PACKAGE = "haptic_drivers"
-DATA_DIRS = ["config"]
+DATA_DIRS = ["config", "krl"]
 
 setup(
     name=PACKAGE,
@@ -18,7 +18,8 @@ setup(
     zip_safe=True,
     maintainer="haptic-glance developers",
     maintainer_email="dev@haptic-glance.org",
-    description="Driver side of haptic-glance: the LWR4 (FRI), Net F/T (RDT) and Myrmex drivers, the mock driver and sensor adapters",
+    description=("Driver side of haptic-glance: the LWR4 (FRI), Net F/T (RDT) and Myrmex "
+                 "drivers, the mock driver and sensor adapters"),
     license="Apache-2.0",
     entry_points={
         "console_scripts": [

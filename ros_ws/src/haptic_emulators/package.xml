@@ -11,15 +11,16 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>haptic_msgs</exec_depend>
   <exec_depend>haptic_common</exec_depend>
   <exec_depend>haptic_description</exec_depend>
   <exec_depend>haptic_drivers</exec_depend>
   <exec_depend>haptic_sim</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
-  <exec_depend>python3-serial</exec_depend>
 
+  <!-- mujoco (pip): installed from PyPI by requirements.txt / the Dockerfile (no rosdep key). -->
   <test_depend>python3-pytest</test_depend>
 
   <export>

@@ -17,6 +17,7 @@
   <exec_depend>haptic_msgs</exec_depend>
   <exec_depend>haptic_common</exec_depend>
   <exec_depend>haptic_description</exec_depend>
+  <exec_depend>haptic_drivers</exec_depend>
   <exec_depend>haptic_glance_controller</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>

@@ -1,36 +1,42 @@
-# A real KUKA LWR4+ with a Myrmex and an F/T sensor: everything but the driver. Run the robot's
-# driver yourself (an FRI joint-impedance driver that meets docs/driver_contract.md, publishing
-# /lwr/joint_states and taking /lwr/joint_impedance_command), the Myrmex driver (raw 16x16
-# 12-bit frames as mono16 Image on /myrmex/raw) and the F/T driver (WrenchStamped on
-# /ft_sensor/raw); then `haptic_launch robot`. Check the driver first:
-# `driver_conformance <its graph> --allow-motion` (small motions; keep the e-stop at hand).
-# Remaps wire the drivers' names in; change them here for yours. There is no sim/place_object:
-# place the object yourself (identify_cli --operator asks you to).
-description: the haptic-glance stack for a real LWR4+ (external driver + adapters + controllers + agent)
+# The haptic-glance stack on the paper's hardware, as a lab runs it: the KUKA LWR4+ over FRI 1.x
+# (fri_driver; load krl/haptic_glance_fri.src on the KRC2), the ATI Net F/T over RDT
+# (netft_driver) and the Myrmex over USB serial (myrmex_driver), the sensor adapters, the
+# controllers and the agent. Set the addresses in the drivers' config files (docs/hardware.md).
+# Check the drivers first: `driver_conformance driver_robot` (read-only), then with
+# --allow-motion (small motions; keep the e-stop at hand). There is no sim/place_object on a real
+# robot: identify_cli asks the operator to place each object.
+# `haptic_launch robot --emulate` runs the same graph against the wire-level emulators.
+description: the haptic-glance stack on a real LWR4+ (FRI), Net F/T (RDT) and Myrmex (serial)
 params: [pkg://haptic_bringup/config/common.yaml]
 nodes:
-  - name: wait_for_driver       # fails the graph, naming the silent topic, if a driver is missing
-    package: haptic_bringup
-    executable: wait_for_driver
-    remappings: {joint_states: /lwr/joint_states,
-                 joint_impedance_command: /lwr/joint_impedance_command}
-    on_exit: done
-  - name: myrmex_adapter        # /myrmex/raw (12-bit, inverted) -> tactile/image (32FC1, [0, 1])
+  - name: fri_driver            # joint_states, joint_impedance_command, driver/info <-> FRI UDP
+    role: device                # `--emulate` points it at the emulated KRC
+    package: haptic_drivers
+    executable: fri_driver
+    params: [pkg://haptic_drivers/config/fri_driver.yaml]
+  - name: netft_driver          # RDT records -> /ft_sensor/raw (WrenchStamped, N and N m)
+    role: device
+    package: haptic_drivers
+    executable: netft_driver
+    params: [pkg://haptic_drivers/config/netft_driver.yaml]
+    remappings: {ft_sensor/wrench: /ft_sensor/raw}
+  - name: myrmex_driver         # serial frames -> /myrmex/raw (mono16, 12-bit, inverted)
+    role: device
+    package: haptic_drivers
+    executable: myrmex_driver
+    params: [pkg://haptic_drivers/config/myrmex_driver.yaml]
+  - name: myrmex_adapter        # /myrmex/raw -> tactile/image (32FC1, [0, 1])
     package: haptic_drivers
     executable: myrmex_adapter
     params: [pkg://haptic_drivers/config/adapters.yaml]
-    remappings: {myrmex/raw: /myrmex/raw}
   - name: ft_adapter            # /ft_sensor/raw -> ft_sensor/wrench (frame, sign, low-pass, tare)
     package: haptic_drivers
     executable: ft_adapter
     params: [pkg://haptic_drivers/config/adapters.yaml]
-    remappings: {ft_sensor/raw: /ft_sensor/raw}
   - name: cartesian_impedance_controller
     package: haptic_glance_controller
     executable: cartesian_controller_node
     params: [pkg://haptic_glance_controller/config/cartesian_impedance_controller.yaml]
-    remappings: {joint_states: /lwr/joint_states,
-                 joint_impedance_command: /lwr/joint_impedance_command}
   - name: glance_controller
     package: haptic_glance_controller
     executable: glance_node

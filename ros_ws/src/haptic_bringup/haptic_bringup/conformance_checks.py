@@ -27,6 +27,7 @@ from .processes import DomainLease, resolve_executable, spawn, stop
 GRAPH = os.environ.get("HAPTIC_CONFORMANCE_GRAPH", "")
 MOTION = os.environ.get("HAPTIC_CONFORMANCE_MOTION", "0") == "1"
 TIMEOUT = float(os.environ.get("HAPTIC_CONFORMANCE_TIMEOUT", "30"))
+EMULATE = ("--emulate",) if os.environ.get("HAPTIC_CONFORMANCE_EMULATE") == "1" else ()
 TOPICS = {  # contract name -> (type, frame_id)
     "/joint_states": ("sensor_msgs/msg/JointState", None),
     "/ft_sensor/wrench": ("geometry_msgs/msg/WrenchStamped", "ft_sensor"),
@@ -50,7 +51,7 @@ class Driver:
             domain = str(self.lease.domain_id)
         env = {**os.environ, "ROS_DOMAIN_ID": domain, "PYTHONUNBUFFERED": "1"}
         self.proc = spawn([str(resolve_executable("haptic_bringup", "haptic_launch")), GRAPH,
-                           "--domain-id", domain], env=env, stdout=subprocess.DEVNULL)
+                           "--domain-id", domain, *EMULATE], env=env, stdout=subprocess.DEVNULL)
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=int(domain))
         self.node = rclpy.create_node(f"driver_conformance_{os.getpid()}", context=self.context)

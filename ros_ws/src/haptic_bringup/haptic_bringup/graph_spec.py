@@ -16,7 +16,9 @@ the apt-ROS launch files (`launch/*.launch.py`) both read it, so they cannot dri
                                     # shutdown: its clean exit ends the whole graph with 0;
                                     # done: a clean exit is its job done, others fail
         role: driver                # the robot driver: `haptic_launch --driver sim|mock|
-                                    # external` swaps it (select_driver); role: recorder
+                                    # external` swaps it (select_driver); role: device: a
+                                    # real device driver (`--emulate`: haptic_bringup.
+                                    # emulation); role: recorder
                                     # starts first and stops last (`--record`, with_recorder)
       - name: driver
         cmd: [python3, /path/to/driver.py]              # any command instead of package/exe

@@ -23,6 +23,7 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
+from haptic_bringup.emulation import with_emulator
 from haptic_bringup.graph_spec import (
     DRIVERS,
     GraphError,
@@ -182,6 +183,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--driver", choices=DRIVERS, default="graph",
                         help="swap the graph's driver node: sim, mock (no physics), external "
                              "(a driver you run: wait for its topics) or graph (as written)")
+    parser.add_argument("--emulate", action="store_true",
+                        help="run the graph's real device drivers against the wire-level "
+                             "emulators (haptic_emulators) on 127.0.0.1 instead of hardware")
     parser.add_argument("--record", nargs="?", const="out/bags", default=None, metavar="DIR",
                         help="record the session to a bag in DIR (default out/bags): "
                              "DIR/<graph>_<date-time>, printed as 'BAG <path>' at the end")
@@ -189,6 +193,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     bag: Path | None = None
     try:
         graph = select_driver(load_graph(args.graph), args.driver)
+        env = build_env(args.domain_id, args.discovery)
+        if args.emulate:
+            graph = with_emulator(graph, int(env.get("ROS_DOMAIN_ID", "0")))
         if args.record is not None:
             from haptic_bag.recorder import default_bag_name  # only then: it loads rosbags
 
@@ -196,7 +203,6 @@ def main(argv: Sequence[str] | None = None) -> int:
             if bag.exists():
                 raise ValueError(f"bag {bag} exists already; not overwriting it")
             graph = with_recorder(graph, bag)
-        env = build_env(args.domain_id, args.discovery)
         if args.print:
             with tempfile.TemporaryDirectory() as tmp:
                 for node in graph.nodes:

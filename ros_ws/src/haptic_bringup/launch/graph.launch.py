@@ -1,11 +1,14 @@
 """Launch any haptic-glance graph file with apt ROS 2 (`ros2 launch haptic_bringup graph.launch.py
 graph:=demo driver:=mock`). It reads the same graphs/*.yaml as `haptic_launch`, so the two
-cannot drift; `driver` is haptic_launch's --driver (graph, sim, mock, external), `record:=DIR`
-its --record (a bag DIR/<graph>_<date-time>; `ros2 bag record` works as well here)."""
+cannot drift; `driver` is haptic_launch's --driver (graph, sim, mock, external), `emulate:=true`
+its --emulate, `record:=DIR` its --record (a bag DIR/<graph>_<date-time>; `ros2 bag record`
+works as well here)."""
 
+import os
 from pathlib import Path
 
 from haptic_bag.recorder import default_bag_name
+from haptic_bringup.emulation import with_emulator
 from haptic_bringup.graph_spec import load_graph, select_driver, with_recorder
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler
@@ -18,6 +21,8 @@ from launch_ros.actions import Node
 def _nodes(context):
     graph = select_driver(load_graph(LaunchConfiguration("graph").perform(context)),
                           LaunchConfiguration("driver").perform(context))
+    if LaunchConfiguration("emulate").perform(context).lower() in ("true", "1"):
+        graph = with_emulator(graph, int(os.environ.get("ROS_DOMAIN_ID", "0")))
     record = LaunchConfiguration("record").perform(context)
     if record:
         graph = with_recorder(graph, Path(record).absolute()
@@ -56,6 +61,8 @@ def generate_launch_description() -> LaunchDescription:
             DeclareLaunchArgument("graph", default_value="demo", description="graph name or path"),
             DeclareLaunchArgument("driver", default_value="graph",
                                   description="graph | sim | mock | external"),
+            DeclareLaunchArgument("emulate", default_value="false",
+                                  description="the real drivers against the emulators"),
             DeclareLaunchArgument("record", default_value="",
                                   description="record the session to a bag in this directory"),
             OpaqueFunction(function=_nodes),

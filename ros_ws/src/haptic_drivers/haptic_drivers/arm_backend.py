@@ -11,6 +11,10 @@ own parameters and the backend's `defaults`, builds the backend with
 `make_backend(backend_parameter_values, logger)`, and runs the cycle loop. A ValueError from
 `apply` is a refused command: counted in `rejected_commands`, the last command held.
 
+The CommandGuard runs in the shell, before any backend: robot.yaml's limits over the MJCF
+description's joint ranges, or, when the backend has a `command_guard` attribute (a
+`haptic_description.command_guard.CommandGuard`), that one (the sim's: its world's robot).
+
 Threads: the shell calls every method from one thread (its cycle loop), so a backend needs no
 locks of its own.
 """
@@ -43,16 +47,26 @@ class DriverShell(Protocol):
     def submit(self, fn: Callable[[], Any], wait: bool) -> Any:
         """Run fn in the cycle thread (between cycles); wait: return its result or raise."""
 
-    def restart(self) -> None:
-        """Forget the last accepted command and the lockstep bookkeeping (after a reset)."""
+    def restart(self, driver_time: float | None = None) -> None:
+        """Forget the last accepted command and the lockstep bookkeeping (after a reset);
+        driver_time: the backend's clock after it (a sim reset: 0)."""
+
+    def wait(self, seconds: float) -> None:
+        """Sleep, running queued work (commands, service calls) in this thread as it comes:
+        a paced free-running backend sleeps here inside `cycle`, so a command that arrives
+        meanwhile applies from its next cycle (the work re-enters the backend: sleep only
+        where apply() and the services may run)."""
 
 
 class ArmBackend(Protocol):
     mode: str  # "sim" | "mock" | "hardware" (driver/info)
     clock: bool  # True: the backend's time starts at 0 and the shell publishes /clock
     state_rate: float  # Hz of driver time
-    tactile_rate: float  # Hz of driver time; 0: no tactile/image from this backend
+    tactile_rate: float  # Hz of driver time: tactile/image's rate in driver/info
     carries_wrench: bool  # True: ArmState.force/torque are set (ft_sensor/wrench published)
+    carries_tactile: bool  # True: ArmState.image is set on tactile cycles (tactile/image
+    # published); False: another node of the driver publishes it (FRI: myrmex_driver and its
+    # adapter), at the tactile_rate this backend reports
     lockstep: bool  # True: the backend advances only when the shell calls cycle()
 
     def measured(self) -> np.ndarray:

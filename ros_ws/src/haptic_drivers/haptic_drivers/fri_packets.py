@@ -57,7 +57,7 @@ STATISTICS = [_field("answerRate", _F), _field("latency", _F), _field("jitter", 
               _field("missRate", _F), _field("missCounter", _U32)]
 INTERFACE_STATE = [_field("timestamp", _F), _field("state", _U16), _field("quality", _U16),
                    _field("desiredMsrSampleTime", _F), _field("desiredCmdSampleTime", _F),
-                   _field("safetyLimits", _F)] + STATISTICS
+                   _field("safetyLimits", _F), *STATISTICS]
 ROBOT_STATE = [_field("power", _U16), _field("control", _U16), _field("error", _U16),
                _field("warning", _U16), _field("temperature", _F, LBR_MNJ)]
 ROBOT_DATA = [_field("msrJntPos", _F, LBR_MNJ), _field("msrCartPos", _F, FRAME_SIZE),

@@ -1,1 +1,2 @@
-"""Wire-level emulators of the real devices (KRC/FRI, Net F/T/RDT, Myrmex serial) over one MuJoCo world."""
+"""Wire-level emulators of the real devices (KRC over FRI, Net F/T over RDT, Myrmex over
+serial), served from one MuJoCo world."""

@@ -54,7 +54,7 @@ def test_the_robot_graph_runs_the_three_real_drivers() -> None:
 
 
 def test_emulate_starts_the_emulator_first_and_points_the_drivers_at_it(tmp_path) -> None:
-    from haptic_bringup.emulation import endpoints, with_emulator
+    from haptic_bringup.emulation import START_TIMEOUT_S, endpoints, with_emulator
 
     graph = with_emulator(load_graph("robot"), 17)
     e = endpoints(17)
@@ -64,9 +64,11 @@ def test_emulate_starts_the_emulator_first_and_points_the_drivers_at_it(tmp_path
         "netft_rdt_port": e["rdt_port"], "netft_http_port": e["http_port"],
         "myrmex_link": "/tmp/haptic_myrmex_17"}
     by_name = {n.name: n for n in graph.nodes}
-    assert by_name["fri_driver"].parameters == {"address": "127.0.0.1", "port": 20170}
+    assert by_name["fri_driver"].parameters == {"address": "127.0.0.1", "port": 20170,
+                                                "connect_timeout": START_TIMEOUT_S}
     assert by_name["netft_driver"].parameters == {"address": "127.0.0.1", "rdt_port": 20171,
-                                                  "http_port": 20172}
+                                                  "http_port": 20172,
+                                                  "http_timeout": START_TIMEOUT_S}
     assert by_name["myrmex_driver"].parameters == {"device": "/tmp/haptic_myrmex_17"}
     assert [n.name for n in graph.nodes[1:]] == [n.name for n in load_graph("robot").nodes]
     assert endpoints(18)["fri_port"] != e["fri_port"]  # another domain, other ports

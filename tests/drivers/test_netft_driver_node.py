@@ -17,7 +17,7 @@ import yaml
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from haptic_bringup.graph_spec import share_dir
-from haptic_drivers.netft_driver_node import DEFAULTS
+from haptic_drivers.netft_driver_node import DEFAULTS, fetch_calibration
 from haptic_emulators.netft_box import NetFtBox
 from rclpy.qos import qos_profile_sensor_data
 
@@ -205,6 +205,25 @@ def test_override_without_http_unanswered_start_then_recovery_and_sigterm(ros_gr
     while box.status()["streaming"] and time.monotonic() < deadline:
         time.sleep(0.01)
     assert box.status()["stops"] == 1
+
+
+def test_a_box_that_answers_late_is_asked_again() -> None:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    boxes: list[NetFtBox] = []
+    late = threading.Timer(1.0, lambda: boxes.append(
+        NetFtBox(rdt_port=0, http_port=port, counts_per_force=123_000)))
+    late.start()
+    try:
+        t0 = time.monotonic()
+        cal, url = fetch_calibration("127.0.0.1", port, 10.0)
+        assert 0.9 < time.monotonic() - t0 < 5.0
+        assert cal.counts_per_force == 123_000 and url.endswith(f":{port}/netftapi2.xml")
+    finally:
+        late.join()
+        for b in boxes:
+            b.close()
 
 
 def test_no_calibration_is_a_clear_error(ros_graph) -> None:

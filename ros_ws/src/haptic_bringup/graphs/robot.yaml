@@ -36,11 +36,13 @@ nodes:
   - name: cartesian_impedance_controller
     package: haptic_glance_controller
     executable: cartesian_controller_node
-    params: [pkg://haptic_glance_controller/config/cartesian_impedance_controller.yaml]
+    params: [pkg://haptic_glance_controller/config/cartesian_impedance_controller.yaml,
+             pkg://haptic_bringup/config/lwr4_fri_gains.yaml]
   - name: glance_controller
     package: haptic_glance_controller
     executable: glance_node
-    params: [pkg://haptic_glance_controller/config/glance_controller.yaml]
+    params: [pkg://haptic_glance_controller/config/glance_controller.yaml,
+             pkg://haptic_bringup/config/lwr4_fri_gains.yaml]
   - name: ham_agent
     package: ham_agent
     executable: ham_agent_node

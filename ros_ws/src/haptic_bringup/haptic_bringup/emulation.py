@@ -17,6 +17,9 @@ from dataclasses import replace
 from .graph_spec import GraphError, GraphSpec, NodeSpec, share_dir
 
 PORT_BASE = 20000
+# s the drivers wait for their device: the emulator builds its MuJoCo world first (seconds on
+# a loaded 2-core machine), while a real box or KRC is up before the stack starts
+START_TIMEOUT_S = 60.0
 EMULATOR = "haptic_emulator"
 
 
@@ -30,9 +33,10 @@ def endpoints(domain_id: int) -> dict[str, object]:
 def _driver_parameters(executable: str, e: dict[str, object]) -> dict[str, object]:
     """Each real driver's parameters that point it at the emulator."""
     table: dict[str, dict[str, object]] = {
-        "fri_driver": {"address": e["address"], "port": e["fri_port"]},
+        "fri_driver": {"address": e["address"], "port": e["fri_port"],
+                       "connect_timeout": START_TIMEOUT_S},
         "netft_driver": {"address": e["address"], "rdt_port": e["rdt_port"],
-                         "http_port": e["http_port"]},
+                         "http_port": e["http_port"], "http_timeout": START_TIMEOUT_S},
         "myrmex_driver": {"device": e["myrmex_link"]},
     }
     if executable not in table:

@@ -9,8 +9,9 @@ netft_driver:
     rdt_port: 49152
     # TCP port of the box's web server, which serves netftapi2.xml (the calibration)
     http_port: 80
-    # s: the longest wait for netftapi2.xml at start (no calibration: exit 2)
-    http_timeout: 2.0
+    # s: the longest wait for netftapi2.xml at start, asked again every 0.25 s while the box
+    # does not answer (no calibration by then: exit 2)
+    http_timeout: 10.0
     # counts per N and per N m; both > 0 override the box's calibration and skip HTTP, both 0
     # read cfgcpf / cfgcpt and their units from netftapi2.xml
     counts_per_force: 0.0

@@ -60,7 +60,7 @@ DEFAULTS: dict[str, Any] = {
     "address": "192.168.1.1",  # the box (ATI's factory address)
     "rdt_port": RDT_PORT,  # the box's RDT port
     "http_port": HTTP_PORT,  # the box's web server (netftapi2.xml)
-    "http_timeout": 2.0,  # s: reading netftapi2.xml
+    "http_timeout": 10.0,  # s: reading netftapi2.xml, asked again while the box is silent
     "counts_per_force": 0.0,  # counts per N; > 0 with counts_per_torque: skip HTTP
     "counts_per_torque": 0.0,  # counts per N m
     "ft_frame": "ft_sensor",  # frame id of ft_sensor/wrench
@@ -73,6 +73,7 @@ DEFAULTS: dict[str, Any] = {
 }
 SLOW_RETRY_S = 1.0  # s between start requests once the quick tries are spent
 HTTP_LIMIT = 1 << 20  # bytes: netftapi2.xml is a few kB
+HTTP_RETRY_S = 0.25  # s between calibration requests to a box that does not answer yet
 
 
 def check_params(p: dict[str, Any]) -> dict[str, Any]:
@@ -99,16 +100,27 @@ def check_params(p: dict[str, Any]) -> dict[str, Any]:
 
 
 def fetch_calibration(address: str, port: int, timeout: float) -> tuple[Calibration, str]:
-    """The box's calibration from its netftapi2.xml, and the URL; ValueError if unreadable."""
+    """The box's calibration from its netftapi2.xml, and the URL; ValueError if unreadable.
+
+    A box that does not answer yet (still booting, powered after the robot PC) is asked again
+    every HTTP_RETRY_S until `timeout` s have passed; a page that does not parse is final.
+    """
     url = f"http://{address}:{port}/netftapi2.xml"
     hint = ("; set counts_per_force and counts_per_torque (counts per N and per N m) to run "
             "without HTTP")
-    try:
-        with urllib.request.urlopen(url, timeout=timeout) as res:
-            text = res.read(HTTP_LIMIT).decode("utf-8", errors="replace")
-    except (urllib.error.URLError, OSError, ValueError) as exc:
-        reason = getattr(exc, "reason", exc)
-        raise ValueError(f"cannot read the calibration from {url}: {reason}{hint}") from None
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            with urllib.request.urlopen(url, timeout=max(deadline - time.monotonic(),
+                                                         HTTP_RETRY_S)) as res:
+                text = res.read(HTTP_LIMIT).decode("utf-8", errors="replace")
+            break
+        except (urllib.error.URLError, OSError, ValueError) as exc:
+            if time.monotonic() + HTTP_RETRY_S >= deadline:
+                reason = getattr(exc, "reason", exc)
+                raise ValueError(f"cannot read the calibration from {url} within {timeout:g} "
+                                 f"s: {reason}{hint}") from None
+            time.sleep(HTTP_RETRY_S)
     try:
         return parse_netftapi2(text), url
     except ValueError as exc:

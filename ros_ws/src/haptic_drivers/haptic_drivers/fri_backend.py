@@ -27,6 +27,7 @@ import math
 import select
 import socket
 import struct
+import sys
 import time
 from collections.abc import Mapping
 from typing import Any
@@ -50,7 +51,8 @@ DEFAULTS: dict[str, object] = {
     "tactile_rate": 125.0,  # Hz: the Myrmex's frame rate, driver/info's tactile_rate
 }
 RECV_SIZE = 2048  # larger than any FRI packet, so an oversized datagram is seen, not truncated
-_SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", None)
+# Linux's SO_TIMESTAMPNS (asm-generic and x86: 35); Python's socket module does not export it
+_SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35 if sys.platform == "linux" else None)
 _TIMESPEC = struct.Struct("@qq")
 
 

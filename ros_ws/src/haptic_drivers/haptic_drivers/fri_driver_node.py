@@ -19,6 +19,10 @@ from .fri_backend import DEFAULTS as BACKEND_DEFAULTS
 from .fri_backend import FriBackend
 
 NODE_NAME = "fri_driver"
+# s: how long a Python thread may hold the GIL while another waits (CPython: 5 ms). The cycle
+# thread answers the KRC while the executor thread takes commands and publishes; at the default
+# an answer can wait a whole interval for the GIL, which at friOpen's 2 ms is a missed packet.
+GIL_SWITCH_INTERVAL_S = 0.0002
 
 
 def _defaults() -> dict[str, object]:
@@ -35,6 +39,7 @@ def make_backend(params: dict[str, object], logger: Any) -> FriBackend:
 
 
 def main(args: list[str] | None = None) -> int:
+    sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
     return run_driver(NODE_NAME, DEFAULTS, make_backend, args)
 
 

@@ -60,6 +60,9 @@ DEFAULTS: dict[str, object] = {
     "max_lag": 0.05,
 }
 DEVICES = ("krc", "netft", "myrmex")
+# s a thread may hold the GIL while another waits (CPython: 5 ms): the world loop must keep to
+# its 1 ms physics steps and the KRC's period while the ROS thread serves diagnostics
+GIL_SWITCH_INTERVAL_S = 0.0002
 
 
 class EmulatorNode(Node):
@@ -195,6 +198,7 @@ def _point_link(link: Path, target: str) -> None:
 def main(args: list[str] | None = None) -> int:
     if not init("haptic_emulator", args):
         return 2
+    sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
     node = build(EmulatorNode, "haptic_emulator", args, errors=(ValueError, OSError))
     if node is None:
         return 2

@@ -85,5 +85,6 @@ def test_operator_side_and_checked_faults(ros_graph, tmp_path: Path) -> None:
     g.spin_until(lambda: any(kv.key == "fault_loss" or (kv.key == "faults" and "0.25" in kv.value)
                              for s in diags[-1].status if s.name.endswith("netft")
                              for kv in s.values), 5, "the fault in the box's status")
-    assert g.stop("haptic_emulator") == 0
+    code = g.stop("haptic_emulator")
+    assert code == 0, g.log("haptic_emulator")[-3000:]
     assert not link.exists()  # the link goes with the emulator

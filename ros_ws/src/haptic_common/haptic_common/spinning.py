@@ -27,6 +27,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import rclpy
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.action import ActionClient
 from rclpy.executors import Executor, ExternalShutdownException, MultiThreadedExecutor
 from rclpy.experimental import EventsExecutor
@@ -150,6 +151,51 @@ def run_node(make_node: Callable[[], Node], name: str, args: list[str] | None = 
         node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def run_loop_node(node: Node) -> int:
+    """Run `node.run()` (its own loop: a driver's cycles, an emulator's physics) in this
+    thread while an events executor spins the node in another, until shutdown; then
+    `node.close()` and destroy it. 0 on a clean stop, 1 when a callback raised (the whole node
+    goes down then, never half of it)."""
+    executor = events_executor(node)
+    failed: list[BaseException] = []
+    spinner = threading.Thread(target=_spin_or_fail, args=(executor, failed),
+                               name="ros-executor")
+    spinner.start()
+    try:
+        node.run()  # type: ignore[attr-defined]
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except RCLError:
+        if rclpy.ok():  # a publish racing the SIGINT/SIGTERM shutdown is a clean stop
+            raise
+    finally:
+        _shutdown()  # wakes the executor thread; join it before tearing down
+        spinner.join(timeout=5.0)
+        executor.shutdown()
+        node.close()  # type: ignore[attr-defined]
+        node.destroy_node()
+    return 1 if failed else 0
+
+
+def _shutdown() -> None:
+    """rclpy.try_shutdown, quiet when rclpy's own signal handler shut down first."""
+    try:
+        rclpy.try_shutdown()
+    except RCLError:  # "rcl_shutdown already called": the SIGINT handler won the race
+        pass
+
+
+def _spin_or_fail(executor: Executor, failed: list[BaseException]) -> None:
+    try:
+        spin_events(executor)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception as exc:
+        failed.append(exc)
+        traceback.print_exc()
+        _shutdown()
 
 
 def events_executor(*nodes: Node) -> Executor:

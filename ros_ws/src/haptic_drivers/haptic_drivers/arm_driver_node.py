@@ -27,9 +27,7 @@ from __future__ import annotations
 import copy
 import math
 import queue
-import threading
 import time
-import traceback
 from collections.abc import Callable, Mapping
 from concurrent.futures import Future
 from typing import Any
@@ -39,15 +37,13 @@ import rclpy
 from diagnostic_msgs.msg import KeyValue
 from geometry_msgs.msg import WrenchStamped
 from haptic_common.messages import image_to_msg, stamp, to_seconds
-from haptic_common.spinning import build, events_executor, init, spin_events
+from haptic_common.spinning import build, init, run_loop_node
 from haptic_common.validation import STAMP_TOLERANCE, check_command_stamp
 from haptic_description.command_guard import CommandGuard
 from haptic_description.kinematics import Kinematics
 from haptic_description.robot import default_robot
 from haptic_msgs.msg import JointImpedanceCommand
 from haptic_msgs.srv import GetDriverInfo
-from rclpy._rclpy_pybind11 import RCLError
-from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
@@ -325,33 +321,4 @@ def run_driver(node_name: str, defaults: Mapping[str, object],
                  errors)  # a bad parameter, or an unknown one in a file
     if node is None:
         return 2
-    executor = events_executor(node)
-    failed: list[BaseException] = []
-    spinner = threading.Thread(target=_spin, args=(executor, failed), name="ros-executor")
-    spinner.start()
-    try:
-        node.run()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RCLError:
-        if rclpy.ok():  # a publish racing the SIGINT/SIGTERM shutdown is a clean stop
-            raise
-    finally:
-        rclpy.try_shutdown()  # wakes the executor thread; join it before tearing down
-        spinner.join(timeout=5.0)
-        executor.shutdown()
-        node.close()
-        node.destroy_node()
-    return 1 if failed else 0
-
-
-def _spin(executor: Executor, failed: list[BaseException]) -> None:
-    """Spin until shutdown; a crashing callback takes the whole node down, never half of it."""
-    try:
-        spin_events(executor)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception as exc:
-        failed.append(exc)
-        traceback.print_exc()
-        rclpy.try_shutdown()
+    return run_loop_node(node)

@@ -21,9 +21,7 @@ import dataclasses
 import os
 import queue
 import sys
-import threading
 import time
-import traceback
 from collections.abc import Callable
 from concurrent.futures import Future
 from pathlib import Path
@@ -31,13 +29,11 @@ from typing import Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from haptic_common.spinning import build, events_executor, init, spin_events
+from haptic_common.spinning import build, init, run_loop_node
 from haptic_description.robot import default_robot
 from haptic_msgs.srv import PlaceObject
 from haptic_sim.simulator import HapticSimulator
 from rcl_interfaces.msg import SetParametersResult
-from rclpy._rclpy_pybind11 import RCLError
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -126,7 +122,10 @@ class EmulatorNode(Node):
             res.message, res.success = self._submit(place), True
         except (ValueError, TimeoutError) as exc:
             res.success, res.message = False, str(exc) or "the world loop did not answer"
-        (self.get_logger().info if res.success else self.get_logger().warning)(res.message)
+        if res.success:  # one call site per severity: rclpy's logger refuses a mix
+            self.get_logger().info(res.message)
+        else:
+            self.get_logger().warning(res.message)
         return res
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
@@ -202,35 +201,7 @@ def main(args: list[str] | None = None) -> int:
     node = build(EmulatorNode, "haptic_emulator", args, errors=(ValueError, OSError))
     if node is None:
         return 2
-    executor = events_executor(node)
-    failed = threading.Event()
-    spinner = threading.Thread(target=_spin, args=(executor, failed), name="ros-executor")
-    spinner.start()
-    try:
-        node.run()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RCLError:
-        if rclpy.ok():
-            raise
-    finally:
-        rclpy.try_shutdown()
-        spinner.join(timeout=5.0)
-        executor.shutdown()
-        node.close()
-        node.destroy_node()
-    return 1 if failed.is_set() else 0
-
-
-def _spin(executor, failed: threading.Event) -> None:
-    try:
-        spin_events(executor)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:
-        failed.set()
-        traceback.print_exc()
-        rclpy.try_shutdown()
+    return run_loop_node(node)
 
 
 if __name__ == "__main__":

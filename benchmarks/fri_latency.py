@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import socket
 import subprocess
 import sys
@@ -46,6 +45,7 @@ from haptic_bringup.emulation import with_emulator  # noqa: E402
 from haptic_bringup.graph_spec import load_graph  # noqa: E402
 from haptic_bringup.launcher import build_env, node_command  # noqa: E402
 from haptic_bringup.processes import DomainLease, resolve_executable, spawn, stop  # noqa: E402
+from haptic_common.machine import cpu_model  # noqa: E402
 from haptic_msgs.srv import GetDriverInfo  # noqa: E402
 
 ECHO = r"""
@@ -70,16 +70,6 @@ while True:
 t = np.array(out) * 1e3
 print(len(t), np.percentile(t, 50), np.percentile(t, 99), t.max(), flush=True)
 """
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def feed_echo(port: int, period: float, stop_event: threading.Event) -> None:

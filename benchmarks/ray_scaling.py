@@ -37,13 +37,7 @@ from haptic_bringup.cluster import LOOPBACK_ENV  # noqa: E402
 os.environ.update(LOOPBACK_ENV)  # before Ray is imported: every socket on 127.0.0.1
 
 from haptic_bringup.processes import resolve_executable  # noqa: E402
-
-
-def cpu_model() -> str:
-    for line in Path("/proc/cpuinfo").read_text().splitlines():
-        if line.startswith("model name"):
-            return line.split(":", 1)[1].strip()
-    return "unknown"
+from haptic_common.machine import cpu_model  # noqa: E402
 
 
 def record(cfg: Path, out: Path, extra: list[str], n_phi: int) -> dict[str, float]:

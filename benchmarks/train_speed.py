@@ -45,6 +45,7 @@ from ham_agent.model import GRADIENT_MODES, HAM, HamConfig  # noqa: E402
 from ham_agent.paths import default_dataset_path  # noqa: E402
 from ham_agent.synthetic import make_synthetic  # noqa: E402
 from ham_agent.train import TrainConfig, Trainer, load_config  # noqa: E402
+from haptic_common.machine import cpu_model  # noqa: E402
 
 
 def bare(model_cfg: HamConfig, tc: TrainConfig, steps: int) -> float:
@@ -86,18 +87,6 @@ def run_mode(table: GlanceTable, model_cfg: HamConfig, tc: TrainConfig, steps: i
             "bare_steps_per_second": bare_sps, "ratio": sps / bare_sps,
             "accuracy": ev["accuracy"],
             "accuracy_g8": ev["accuracy_by_glance"][min(8, tc.glances) - 1]}
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    import platform
-
-    return platform.processor() or platform.machine()
 
 
 def main() -> int:

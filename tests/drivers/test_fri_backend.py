@@ -4,6 +4,7 @@ a lost link, the start error and the stop handshake at close."""
 
 from __future__ import annotations
 
+import os
 import socket
 import threading
 import time
@@ -237,3 +238,30 @@ def test_close_asks_for_monitor_mode(krc) -> None:
         th.join()
     assert fp.KRL_REQUEST_STOP in seen and took < 0.4
     assert b.sock.fileno() == -1
+
+
+def test_rt_priority_puts_the_answering_thread_on_sched_fifo(krc) -> None:
+    with pytest.raises(ValueError, match="rt_priority"):
+        FriBackend({"address": "127.0.0.1", "port": 0, "rt_priority": 100}, K)
+    b = connect(krc, rt_priority=10)
+    try:
+        assert b.status()["rt_priority"] == "off"  # not yet: the constructor's thread
+        policy: list = []
+
+        def answer_twice() -> None:  # the shell's cycle thread
+            for _ in range(2):
+                krc.send()
+                assert b.cycle(1.0) is not None
+            policy.append(os.sched_getscheduler(0))
+
+        th = threading.Thread(target=answer_twice)
+        th.start()
+        th.join(5)
+        st = b.status()["rt_priority"]
+        if st.startswith("refused"):  # no CAP_SYS_NICE here: the driver runs on, and says so
+            assert policy == [os.SCHED_OTHER]
+        else:
+            assert st == "SCHED_FIFO 10" and policy == [os.SCHED_FIFO]
+        assert os.sched_getscheduler(0) == os.SCHED_OTHER  # the test's own thread: untouched
+    finally:
+        b.close()

@@ -16,5 +16,8 @@ fri_driver:
     stop_timeout: 0.5           # [s] on shutdown, ask the KRC for monitor mode this long
     max_damping_ratio: 1.0      # FRI's normalised damping range is [0, 1]; commands whose
                                 # D / (2 sqrt(K M_ii)) exceeds this are refused, never clamped
+    rt_priority: 0              # 1-99: the thread answering the KRC runs SCHED_FIFO at this
+                                # priority (needs an rtprio limit or CAP_SYS_NICE; refused:
+                                # a warning, normal priority); 0: the OS default
     tactile_rate: 125.0         # [Hz] the Myrmex's frame rate (myrmex_driver period_us):
                                 # driver/info reports it; FRI itself carries no tactile image

@@ -24,6 +24,7 @@ socket.
 from __future__ import annotations
 
 import math
+import os
 import select
 import socket
 import struct
@@ -49,6 +50,7 @@ DEFAULTS: dict[str, object] = {
     "stop_timeout": 0.5,  # s close() spends asking the KRC for monitor mode
     "max_damping_ratio": 1.0,  # FRI's normalised damping accepts [0, 1]
     "tactile_rate": 125.0,  # Hz: the Myrmex's frame rate, driver/info's tactile_rate
+    "rt_priority": 0,  # 1-99: the answering thread runs SCHED_FIFO at it (0: the OS default)
 }
 RECV_SIZE = 2048  # larger than any FRI packet, so an oversized datagram is seen, not truncated
 # Linux's SO_TIMESTAMPNS (asm-generic and x86: 35); Python's socket module does not export it
@@ -78,6 +80,12 @@ class FriBackend:
         self.state_rate = 1.0 / self.cycle_time
         self.tactile_rate = _positive(p, "tactile_rate")
         self.connect_timeout = _positive(p, "connect_timeout")
+        self.rt_priority = int(p["rt_priority"])  # type: ignore[call-overload]
+        if not 0 <= self.rt_priority <= 99:
+            raise ValueError(f"rt_priority must be 0 (off) or a SCHED_FIFO priority 1-99, got "
+                             f"{p['rt_priority']}")
+        self._rt_pending = self.rt_priority > 0
+        self.rt_status = "off"
         self.stop_timeout = _positive(p, "stop_timeout", allow_zero=True)
         port = int(p["port"])  # type: ignore[call-overload]
         if not 0 <= port < 65536:
@@ -131,6 +139,7 @@ class FriBackend:
         out["send_errors"] = str(self.send_errors)
         out["krc_source"] = f"{self._source[0]}:{self._source[1]}" if self._source else "none"
         out["kernel_timestamps"] = "yes" if self._kernel_stamps else "no"
+        out["rt_priority"] = self.rt_status
         return out
 
     def attach(self, node: Any, shell: Any) -> None:
@@ -139,6 +148,9 @@ class FriBackend:
     def cycle(self, timeout: float) -> ArmState | None:
         """Wait up to timeout s for the next measurement packet, answer it, return its state;
         None when no valid one came (the link check runs then too)."""
+        if self._rt_pending and self._state is not None:  # the shell's cycle thread, running
+            self._rt_pending = False
+            self._enter_realtime()
         deadline = time.monotonic() + max(0.0, timeout)
         while True:
             newest = self._read_pending()
@@ -150,6 +162,21 @@ class FriBackend:
                     self._source = None
                 return None
             select.select([self.sock], [], [], left)
+
+    def _enter_realtime(self) -> None:
+        """SCHED_FIFO for the calling thread (Linux: pid 0 is the thread), which answers the
+        KRC; threads started before keep their policy. Refused (no CAP_SYS_NICE, no rtprio
+        limit): a warning that says how, and the driver runs on."""
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.rt_priority))
+            self.rt_status = f"SCHED_FIFO {self.rt_priority}"
+        except (OSError, AttributeError) as exc:
+            self.rt_status = f"refused: {exc}"
+            if self._log is not None:
+                self._log.warning(f"rt_priority {self.rt_priority} refused ({exc}): the answers "
+                                  "run at normal priority; allow it with an rtprio limit "
+                                  "(/etc/security/limits.conf: @realtime - rtprio 99) or "
+                                  "CAP_SYS_NICE")
 
     def close(self) -> None:
         """Ask the KRC for monitor mode while it talks (up to stop_timeout), then close."""

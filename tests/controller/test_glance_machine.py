@@ -104,6 +104,23 @@ def test_to_pos_timeout_with_fake_time(machine: GlanceMachine) -> None:
     assert not machine.busy  # a new glance may start
 
 
+def test_the_phase_that_decided_a_deviation_is_a_code(machine: GlanceMachine) -> None:
+    """To Pos and Go Up deviations are judged on the move threshold, a Go Down one on the
+    probe's: the result says which phase decided it, and nobody parses its message."""
+    machine.start("zone_1", 0.0, 0.0, now=0.0)
+    machine.on_tick(0.004, CS.MOVING)
+    a = machine.on_tick(0.5, CS.STOPPED, deviation_event=object())
+    assert a.result.outcome == Outcome.DEVIATION and a.result.decided_in == Phase.TO_POS
+    f = np.array([0.0, 0.0, -3.8])
+    t = enter_go_down(machine, f)
+    machine.on_tick(t + 0.004, CS.MOVING, 0.1, f)
+    a = machine.on_tick(t + 0.1, CS.MOVING, 0.3, f + np.array([0.0, 0.0, 2.0]))  # touch
+    assert machine.phase == Phase.GO_UP
+    machine.on_tick(t + 0.3, CS.MOVING, 0.0, f)
+    a = machine.on_tick(t + 0.5, CS.STOPPED, 0.0, f, deviation_event=object())
+    assert a.result.outcome == Outcome.DEVIATION and a.result.decided_in == Phase.GO_UP
+
+
 def test_go_down_timeout_then_up_and_stale_reached_ignored(machine: GlanceMachine) -> None:
     machine = GlanceMachine({"stall_time": 60.0}, machine.zones)  # the timeout comes first
     p = machine.params
@@ -165,6 +182,7 @@ def test_go_down_events(machine: GlanceMachine, kind: str) -> None:
     elif kind == "error":
         a = machine.on_tick(t, CS.ERROR, 0.0, f_free)
         assert machine.phase == Phase.FAILED and a.result.outcome == Outcome.ERROR
+        assert a.result.decided_in == Phase.GO_DOWN
         return
     elif kind == "stall":
         # The slow motion is planned to end at min_height; the arm never gets there (a pad
@@ -192,6 +210,7 @@ def test_go_down_events(machine: GlanceMachine, kind: str) -> None:
     machine.on_tick(t + 0.5, CS.MOVING, 0.0, f_free)
     done = machine.on_tick(t + 1.0, CS.REACHED, 0.0, f_free)
     assert done.result.outcome == expected and machine.phase == Phase.DONE
+    assert done.result.decided_in == Phase.GO_DOWN  # a code: the probe's threshold applies
     assert done.result.event_tick is not None and done.result.event_tick >= 5
     if kind == "force":
         assert done.result.event_force == pytest.approx(16.0)

@@ -268,6 +268,9 @@ class GlanceResult:
     total_duration: float
     sensor_pose_above: np.ndarray  # 4x4 world pose of the sensor at the approach height
     deviation: Any = None  # the controller's DeviationEvent, if that ended Go Down
+    # the phase that decided the outcome: GO_DOWN for a contact event (or a deviation there),
+    # the phase of a failure or a cancel otherwise (a code, so no one matches message text)
+    decided_in: Phase = Phase.IDLE
 
 
 @dataclass
@@ -332,6 +335,7 @@ class GlanceMachine:
         self._t_phase: dict[Phase, float] = {}
         self._t_end: dict[Phase, float] = {}
         self._outcome: Outcome | None = None
+        self._decided_in = Phase.IDLE
         self._message = ""
         self._event_time: float | None = None
         self._event_tick: int | None = None
@@ -380,6 +384,7 @@ class GlanceMachine:
         action = Action()
         if not self.busy:
             return action
+        self._decided_in = self.phase
         if self.phase != Phase.GO_UP:
             self._outcome, self._message = Outcome.CANCELED, f"cancelled in {self.phase.name}"
             self._enter(Phase.GO_UP, now, action.transitions)
@@ -490,6 +495,7 @@ class GlanceMachine:
                                           "planned to end (non-sensitive contact)")
             if event is not None:
                 self._outcome, self._message = event
+                self._decided_in = Phase.GO_DOWN
                 self._event_time, self._event_tick = float(now), tick
                 self._event_force, self._event_tactile = fmag, float(tactile_max)
                 self._enter(Phase.GO_UP, now, action.transitions)
@@ -583,6 +589,7 @@ class GlanceMachine:
 
     def _finish(self, now: float, phase: Phase, outcome: Outcome, message: str,
                 action: Action) -> None:
+        decided_in = self._decided_in if phase == Phase.DONE else self.phase
         self._enter(phase, now, action.transitions, outcome, message)
 
         def dur(ph: Phase) -> float:
@@ -594,5 +601,5 @@ class GlanceMachine:
             self.glance_id, self.zone, self.x, self.phi, outcome, message, self._event_time,
             self._event_tick, self._event_force, self._event_tactile, self._peak,
             dur(Phase.TO_POS), dur(Phase.GO_DOWN), dur(Phase.GO_UP), float(now) - self._t_start,
-            self._above.copy(), self._deviation)
+            self._above.copy(), self._deviation, decided_in)
         action.result = self.result

@@ -549,7 +549,7 @@ class GlanceControllerNode(Node):
                 self._publish_event(ContactEvent.DEVIATION, dev.value, dev.threshold)
             elif self._event_ctrl is not None:
                 p = self.machine.params
-                moving = r.event_time is None or "Go Up" in r.message  # To Pos / Go Up
+                moving = r.decided_in in (Phase.TO_POS, Phase.GO_UP)
                 thr = p.move_deviation_threshold if moving else p.probe_deviation_threshold
                 self._publish_event(ContactEvent.DEVIATION,
                                     self._event_ctrl.position_deviation, thr)

@@ -51,9 +51,8 @@ def vector_eps(data: CachedGlances, glances: int, num_envs: int, seconds: float)
 
 
 def live_glances_per_s(glances: int) -> float:
-    sys.path.insert(0, str(REPO / "tests"))
     from ham_agent.envs.live import LiveHapticGlanceEnv
-    from ros_harness import RosGraph
+    from haptic_bringup.graph_harness import RosGraph
 
     g = RosGraph(Path("/tmp/haptic_glance_bench_env"))
     try:

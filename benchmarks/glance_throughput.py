@@ -31,6 +31,7 @@ if "haptic_bringup" not in os.environ.get("AMENT_PREFIX_PATH", ""):  # re-exec i
              [str(REPO / "tools" / "ros_env.sh"), sys.executable, *sys.argv])
 
 import numpy as np  # noqa: E402
+from haptic_bringup.graph_harness import DDS_UDP_ONLY, RosGraph  # noqa: E402
 from haptic_description.kinematics import Kinematics  # noqa: E402
 from haptic_glance_controller.glance_machine import GlanceMachine, Outcome  # noqa: E402
 from haptic_glance_controller.impedance_control import CartesianImpedanceController  # noqa: E402
@@ -38,9 +39,6 @@ from haptic_glance_controller.plain_loop import PERIOD, run_glance  # noqa: E402
 from haptic_msgs.action import ExecuteGlance  # noqa: E402
 from haptic_msgs.srv import PlaceObject  # noqa: E402
 from haptic_sim.simulator import HapticSimulator  # noqa: E402
-
-sys.path.insert(0, str(REPO / "tests"))
-from ros_harness import DDS_UDP_ONLY, RosGraph  # noqa: E402
 
 ZONE = "zone_1"
 
@@ -120,7 +118,7 @@ def main() -> int:
     parser.add_argument("--transport", choices=("shm", "udp"), default="shm",
                         help="the graph's Fast DDS transport: shm = what the launcher gets "
                              "(LOCALHOST discovery: shared memory + UDP), udp = UDPv4 on "
-                             "loopback only (tests/dds/udp_loopback.xml)")
+                             "loopback only (haptic_bringup/config/udp_loopback.xml)")
     args = parser.parse_args()
     glances = poses(args.glances)
     lag = graph_lag()

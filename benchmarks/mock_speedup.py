@@ -22,12 +22,10 @@ if "haptic_bringup" not in os.environ.get("AMENT_PREFIX_PATH", ""):  # re-exec i
     os.execv(str(REPO / "tools" / "ros_env.sh"),
              [str(REPO / "tools" / "ros_env.sh"), sys.executable, *sys.argv])
 
+from haptic_bringup.graph_harness import RosGraph  # noqa: E402
 from haptic_bringup.graph_spec import share_dir  # noqa: E402
 from haptic_msgs.action import IdentifyObject  # noqa: E402
 from haptic_msgs.srv import PlaceObject  # noqa: E402
-
-sys.path.insert(0, str(REPO / "tests"))
-from ros_harness import RosGraph  # noqa: E402
 
 OBJECTS = ["cuboid", "prism", "half_cylinder", "house"]
 STACK = [("cartesian_impedance_controller", "haptic_glance_controller",

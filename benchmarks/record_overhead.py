@@ -27,13 +27,12 @@ if "haptic_bringup" not in os.environ.get("AMENT_PREFIX_PATH", ""):  # re-exec i
              [str(REPO / "tools" / "ros_env.sh"), sys.executable, *sys.argv])
 
 sys.path.insert(0, str(REPO / "benchmarks"))
-sys.path.insert(0, str(REPO / "tests"))
 from glance_throughput import ZONE, poses  # noqa: E402
 from haptic_bag.bag_reader import summarize  # noqa: E402
+from haptic_bringup.graph_harness import RosGraph  # noqa: E402
 from haptic_bringup.processes import resolve_executable  # noqa: E402
 from haptic_msgs.action import ExecuteGlance  # noqa: E402
 from haptic_msgs.srv import PlaceObject  # noqa: E402
-from ros_harness import RosGraph  # noqa: E402
 
 
 def run(glances, log_dir: Path, bag: Path | None) -> tuple[float, int]:

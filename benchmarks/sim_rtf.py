@@ -28,6 +28,7 @@ if "haptic_bringup" not in os.environ.get("AMENT_PREFIX_PATH", ""):  # re-exec i
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 import yaml  # noqa: E402
+from haptic_bringup.graph_harness import RosGraph  # noqa: E402
 from haptic_common.messages import to_seconds  # noqa: E402
 from haptic_common.zones import zone_sensor_pose  # noqa: E402
 from haptic_description.kinematics import Kinematics  # noqa: E402
@@ -36,9 +37,6 @@ from haptic_msgs.srv import PlaceObject  # noqa: E402
 from haptic_sim.simulator import HapticSimulator  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
-
-sys.path.insert(0, str(REPO / "tests"))
-from ros_harness import RosGraph  # noqa: E402
 
 ZONE, PRESS_DEPTH = "zone_1", 0.002
 _SIM_YAML = REPO / "ros_ws" / "src" / "haptic_sim" / "config" / "sim.yaml"

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 from haptic_bringup.cluster import LOOPBACK_ENV
-from ros_harness import RosGraph
+from haptic_bringup.graph_harness import RosGraph
 
 # Ray reads it when it is imported, in every process: before any test imports Ray, so every
 # cluster a test starts (and every process it starts) keeps its sockets on 127.0.0.1

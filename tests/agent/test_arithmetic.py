@@ -18,13 +18,13 @@ from ham_agent.arithmetic import (
 from ham_agent.dataset import load_dataset
 from ham_agent.lookup import GlanceTable
 from ham_agent.model import HAM, HamConfig
+from ham_agent.paths import metrics_path
 from ham_agent.synthetic import make_synthetic
 from ham_agent.train import (
     TrainConfig,
     Trainer,
     fingerprint,
     finished_metrics,
-    metrics_path,
     train,
 )
 
@@ -124,8 +124,8 @@ def test_the_agent_step_under_each_dtype() -> None:
 def test_the_shipped_models_are_finished_models_of_ham_yaml() -> None:
     """`make models` with `matmul: auto` skips every shipped model (trained when ham.yaml
     said bfloat16): the same fingerprint, on any CPU."""
-    from ham_agent.paths import default_dataset_path, default_models_dir
-    from ham_agent.train import dataset_digest, load_config, model_name
+    from ham_agent.paths import default_dataset_path, default_models_dir, model_name
+    from ham_agent.train import dataset_digest, load_config
 
     cfg = load_config()
     digest = dataset_digest(load_dataset(default_dataset_path()))

@@ -8,7 +8,8 @@ from ham_agent.envs.cached import CachedGlances, HapticGlanceVectorEnv
 from ham_agent.envs.ham_env_training import EnvSensor, env_trainer
 from ham_agent.model import HamConfig
 from ham_agent.paths import default_dataset_path
-from ham_agent.train import TrainConfig, Trainer, evaluate_policy
+from ham_agent.rollouts import evaluate_policy
+from ham_agent.train import TrainConfig, Trainer
 
 pytestmark = pytest.mark.skipif(not default_dataset_path().is_file(), reason="no dataset")
 

@@ -223,7 +223,7 @@ def test_learning_rate_schedule(table: GlanceTable) -> None:
 
 def test_eval_table_and_plots_from_checkpoints(ds, tmp_path: Path, capsys) -> None:
     from ham_agent.evaluate import main_eval, main_plot
-    from ham_agent.train import model_name
+    from ham_agent.paths import model_name
 
     data = tmp_path / "syn.h5"
     make_synthetic(data)
@@ -246,7 +246,7 @@ def test_eval_table_and_plots_from_checkpoints(ds, tmp_path: Path, capsys) -> No
 
 
 def test_stop_when_sure_answers_at_the_first_sure_glance() -> None:
-    from ham_agent.train import stop_when_sure
+    from ham_agent.rollouts import stop_when_sure
 
     p = torch.tensor([  # 3 episodes x 3 glances x 2 classes (probabilities)
         [[0.6, 0.4], [0.95, 0.05], [0.2, 0.8]],  # sure (and right) at glance 2, wrong later
@@ -262,7 +262,7 @@ def test_stop_when_sure_answers_at_the_first_sure_glance() -> None:
 
 def test_stop_when_sure_curves_and_the_chosen_rule(ds, tmp_path: Path, capsys) -> None:
     from ham_agent.evaluate import best_stop_rule, main_eval
-    from ham_agent.train import model_name
+    from ham_agent.paths import model_name
 
     data = tmp_path / "syn.h5"
     make_synthetic(data)

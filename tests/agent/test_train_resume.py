@@ -22,6 +22,7 @@ import yaml
 from ham_agent.checkpoint import load_checkpoint
 from ham_agent.dataset import load_dataset
 from ham_agent.model import HamConfig
+from ham_agent.paths import metrics_path
 from ham_agent.synthetic import make_synthetic
 from ham_agent.train import (
     ResumeError,
@@ -29,7 +30,6 @@ from ham_agent.train import (
     TrainingInterrupted,
     load_config,
     main,
-    metrics_path,
     resume_path,
     train,
 )

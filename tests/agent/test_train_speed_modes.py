@@ -9,8 +9,9 @@ import torch
 from ham_agent.dataset import load_dataset
 from ham_agent.lookup import GlanceTable
 from ham_agent.model import HAM, HamConfig, ham_loss
+from ham_agent.rollouts import evaluate_policy
 from ham_agent.synthetic import make_synthetic
-from ham_agent.train import TrainConfig, evaluate_policy, load_config, train
+from ham_agent.train import TrainConfig, load_config, train
 
 
 @pytest.fixture(scope="module")

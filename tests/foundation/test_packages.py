@@ -114,3 +114,17 @@ def test_robot_side_modules_import_with_the_simulator_unimportable() -> None:
                          timeout=120)
     assert out.returncode == 0, out.stderr[-3000:]
     assert f"imported {len(modules)}" in out.stdout
+
+
+def test_benchmarks_import_no_test_module() -> None:
+    """A benchmark measures the installed stack: what it needs of the test harness lives in a
+    package (haptic_bringup.graph_harness), never on a path into tests/."""
+    tests = {p.stem for p in (SRC.parents[1] / "tests").rglob("*.py")}
+    for bench in sorted((SRC.parents[1] / "benchmarks").glob("*.py")):
+        tree = ast.parse(bench.read_text())
+        imported = {a.name.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.Import)
+                    for a in n.names}
+        imported |= {n.module.split(".")[0] for n in ast.walk(tree)
+                     if isinstance(n, ast.ImportFrom) and n.module and not n.level}
+        assert not imported & tests, f"{bench.name} imports test modules {imported & tests}"
+        assert '"tests"' not in bench.read_text(), f"{bench.name} puts tests/ on its path"

@@ -37,6 +37,7 @@ from action_msgs.msg import GoalStatus
 from ham_agent.checkpoint import CheckpointError, load_checkpoint
 from ham_agent.dataset import DatasetError, DatasetSpec, load_dataset
 from ham_agent.paths import default_dataset_path, default_models_dir
+from haptic_bringup.graph_harness import RosGraph
 from haptic_bringup.graph_spec import share_dir
 from haptic_bringup.processes import DomainLease, resolve_executable, spawn, stop
 from haptic_common.parameters import ParameterFileError, check_declared
@@ -44,7 +45,6 @@ from haptic_common.zones import ZoneConfig
 from haptic_msgs.action import IdentifyObject
 from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
-from ros_harness import RosGraph
 
 FULL = os.environ.get("HAPTIC_FULL_RELIABILITY") == "1"
 SCALE = int(os.environ.get("HAPTIC_FUZZ_SCALE", "10")) if FULL else 1

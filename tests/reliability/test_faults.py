@@ -41,6 +41,7 @@ import pytest
 from action_msgs.msg import GoalStatus
 from faults import AGENT, CTRL, GLANCE, SIM, FaultStack
 from ham_agent.paths import default_models_dir
+from haptic_bringup.graph_harness import DDS_UDP_ONLY, RosGraph
 from haptic_common.messages import to_seconds
 from haptic_common.zones import ZoneConfig
 from haptic_glance_controller.glance_machine import (
@@ -52,7 +53,6 @@ from haptic_glance_controller.glance_machine import (
 )
 from haptic_msgs.action import ExecuteGlance, IdentifyObject
 from haptic_msgs.msg import ContactEvent, ControllerState, GlanceState
-from ros_harness import DDS_UDP_ONLY, RosGraph
 
 FULL = os.environ.get("HAPTIC_FULL_RELIABILITY") == "1"
 ERROR_GOAL_S = 2.0  # issue 14: a lost node is reported within 2 s wall (measured, printed)

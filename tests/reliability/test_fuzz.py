@@ -41,6 +41,7 @@ import pytest
 from action_msgs.msg import GoalStatus
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped, WrenchStamped
+from haptic_bringup.graph_harness import RosGraph
 from haptic_bringup.graph_spec import share_dir
 from haptic_common.zones import PHI_LIMIT
 from haptic_msgs.action import ExecuteGlance, IdentifyObject, RefineHam, TrainHam
@@ -49,7 +50,6 @@ from haptic_msgs.srv import GetDriverInfo, GetSimInfo, PlaceObject
 from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 from rclpy.qos import qos_profile_sensor_data
-from ros_harness import RosGraph
 from sensor_msgs.msg import Image, JointState
 from tf2_msgs.msg import TFMessage
 

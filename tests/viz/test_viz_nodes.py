@@ -12,6 +12,7 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
+from haptic_bringup.graph_harness import RosGraph
 from haptic_bringup.graph_spec import share_dir
 from haptic_common.zones import ZoneConfig
 from haptic_description.kinematics import Kinematics, quat_to_mat
@@ -19,7 +20,6 @@ from haptic_description.robot import default_robot
 from haptic_description.urdf import robot_urdf
 from haptic_msgs.srv import PlaceObject, ResetSim
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-from ros_harness import RosGraph
 from sensor_msgs.msg import Image, JointState
 from std_msgs.msg import String
 from tf2_msgs.msg import TFMessage

@@ -74,7 +74,7 @@ from .checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from .dataset import DatasetError, load_dataset
 from .lookup import normalise_pressure
 from .model import HAM, HamConfig
-from .paths import default_dataset_path, default_models_dir
+from .paths import default_dataset_path, default_models_dir, model_name
 from .refine import (
     MAX_JITTER_XY,
     EpisodeRecord,
@@ -85,7 +85,7 @@ from .refine import (
     greedy_answer,
     policy_episode,
 )
-from .train import ResumeError, TrainConfig, TrainingInterrupted, load_config, model_name, train
+from .train import ResumeError, TrainConfig, TrainingInterrupted, load_config, train
 
 R = ExecuteGlance.Result
 FEEDBACK_TIMEOUT = 1.0  # s wall without execute_glance feedback during a goal: server lost

@@ -25,8 +25,8 @@ import torch
 from .checkpoint import CheckpointError, load_checkpoint
 from .dataset import DatasetError, load_dataset
 from .lookup import PHI_SCALE, GlanceTable
-from .paths import default_dataset_path, default_models_dir
-from .train import evaluate_policy, evaluation_beliefs, metrics_path, model_name, stop_when_sure
+from .paths import default_dataset_path, default_models_dir, metrics_path, model_name
+from .rollouts import evaluate_policy, evaluation_beliefs, stop_when_sure
 
 GLANCES = range(1, 11)
 CONFIDENCES = (0.9, 0.95, 0.99, 0.995, 0.998, 0.999, 0.9995, 0.9999)

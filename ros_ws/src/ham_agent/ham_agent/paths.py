@@ -23,3 +23,13 @@ def default_dataset_path() -> Path:
 
 def default_models_dir() -> Path:
     return share_path("models")
+
+
+def model_name(glances: int, random_policy: bool) -> str:
+    """The shipped file name of a model: ham_gNN.pt (learned policy) or random_gNN.pt."""
+    return f"{'random' if random_policy else 'ham'}_g{glances:02d}.pt"
+
+
+def metrics_path(ckpt: Path) -> Path:
+    """The metrics file beside a model checkpoint."""
+    return ckpt.with_suffix(".metrics.json")

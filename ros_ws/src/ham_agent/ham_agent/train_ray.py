@@ -44,6 +44,7 @@ from haptic_common.ray_cluster import ClusterError, connect
 from .checkpoint import atomic_write_bytes
 from .dataset import GlanceDataset
 from .model import HamConfig
+from .paths import metrics_path
 from .train import (
     TrainConfig,
     TrainingInterrupted,
@@ -53,7 +54,6 @@ from .train import (
     dataset_digest,
     fingerprint,
     load_resume,
-    metrics_path,
     resume_path,
     sigint_flag,
     train,

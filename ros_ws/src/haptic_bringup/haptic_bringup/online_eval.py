@@ -87,8 +87,7 @@ def model_objects(models: Path | None, glances: list[int]) -> tuple[str, ...]:
     """The classes the models answer with (each glance count's checkpoint must exist and
     agree): the objects presented."""
     from ham_agent.checkpoint import load_checkpoint
-    from ham_agent.paths import default_models_dir
-    from ham_agent.train import model_name
+    from ham_agent.paths import default_models_dir, model_name
 
     names: tuple[str, ...] | None = None
     for g in glances:

@@ -100,9 +100,8 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(f"--{name.replace('_', '-')} must be >= 0")
     from ham_agent.arithmetic import resolve_matmul
     from ham_agent.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
-    from ham_agent.paths import default_models_dir
+    from ham_agent.paths import default_models_dir, model_name
     from ham_agent.refine import RefineConfig, RefineSession
-    from ham_agent.train import model_name
     from haptic_common.zones import ZoneConfig
     from tqdm import tqdm
 

@@ -1,4 +1,5 @@
-"""Test harness: real ROS nodes in separate processes, one fresh ROS_DOMAIN_ID per graph.
+"""Graph harness for tests and benchmarks: real ROS nodes in separate processes, one fresh
+ROS_DOMAIN_ID per graph.
 
 Why a lease file per domain id: pytest runs (and CI jobs) on one host must never see each
 other's nodes; an flock'ed file per id makes the choice exclusive across processes, and the
@@ -14,6 +15,11 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 import rclpy
+from rclpy.action import ActionClient
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+
+from haptic_bringup.graph_spec import share_dir
 from haptic_bringup.processes import (
     DomainLease,
     resolve_executable,
@@ -22,11 +28,8 @@ from haptic_bringup.processes import (
     stop,
     write_overrides,
 )
-from rclpy.action import ActionClient
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 
-# Fast DDS over UDPv4 on the loopback interface only, no shared memory (tests/dds/). The range
+# Fast DDS over UDPv4 on the loopback interface only, no shared memory. The range
 # is SUBNET because rmw_fastrtps sets its own transports, SHM included, for LOCALHOST (ignoring
 # profiles and FASTDDS_BUILTIN_TRANSPORTS); the profile keeps every socket on 127.0.0.1, so
 # nothing leaves the host and the leased domain ids still keep runs apart. For graphs whose
@@ -35,7 +38,7 @@ from rclpy.node import Node
 DDS_UDP_ONLY = {
     "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET",
     "ROS_STATIC_PEERS": "127.0.0.1",
-    "FASTRTPS_DEFAULT_PROFILES_FILE": str(Path(__file__).with_name("dds") / "udp_loopback.xml"),
+    "FASTRTPS_DEFAULT_PROFILES_FILE": str(share_dir("haptic_bringup") / "config/udp_loopback.xml"),
 }
 
 

@@ -40,6 +40,12 @@ def test_the_agent_identifies_the_four_objects_through_the_wire_protocols(ros_gr
     reader = threading.Thread(target=lambda: log.extend(launch.stdout), daemon=True)
     reader.start()
     try:
+        # as an operator would: glance once FRI is in command mode (before it, the answers
+        # mirror the KRC, so a glance's motion would end DEVIATION at once)
+        deadline = time.monotonic() + 90
+        while not any("FRI command mode, drives on" in line for line in log):
+            assert time.monotonic() < deadline and launch.poll() is None, "".join(log)[-4000:]
+            time.sleep(0.2)
         cli = subprocess.run([str(resolve_executable("ham_agent", "identify_cli")),
                               "--glances", "3"], env=ros_graph.env, capture_output=True,
                              text=True, timeout=240)

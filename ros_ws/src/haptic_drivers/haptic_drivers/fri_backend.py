@@ -99,6 +99,7 @@ class FriBackend:
         self._rec = np.zeros(1, dtype=fp.COMMAND_DTYPE)
         self._rec["packetSize"], self._rec["datagramId"] = fp.COMMAND_SIZE, fp.COMMAND_ID
         self._state: ArmState | None = None
+        self._logged_state: tuple[int, bool] | None = None
         self._krc_time: float | None = None  # the KRC's timestamp of the last state
         self._last_time = -math.inf
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -236,6 +237,7 @@ class FriBackend:
 
     def _answer(self, msr: np.void, src: tuple[str, int], arrival: float) -> ArmState:
         values = self.core.answer(msr, self._monotonic(arrival))
+        self._log_state(msr)
         self._source = src
         rec = self._rec
         for name, value in values.items():
@@ -250,6 +252,21 @@ class FriBackend:
         else:
             self.core.sent(time.time() - arrival)
         return self._make_state(msr, arrival)
+
+    def _log_state(self, msr: np.void) -> None:
+        """Log each change of the FRI state (the operator waits for command mode: before it,
+        the answers mirror the KRC and no command moves the arm)."""
+        state, drives = int(msr["state"]), int(msr["power"]) != 0
+        if (state, drives) == self._logged_state:
+            return
+        self._logged_state = (state, drives)
+        if self._log is not None:
+            name = fp.STATE_NAMES.get(state, str(state))
+            quality = fp.QUALITY_NAMES.get(int(msr["quality"]), str(int(msr["quality"])))
+            what = "commands reach the arm" if state == fp.STATE_CMD and drives else \
+                "the answers mirror the KRC, commands are held"
+            self._log.info(f"FRI {name} mode, drives {'on' if drives else 'off'} (quality "
+                           f"{quality}): {what}")
 
     def _monotonic(self, wall: float) -> float:
         """A wall-clock arrival on the monotonic clock the core and apply() share."""

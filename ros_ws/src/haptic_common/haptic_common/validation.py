@@ -29,3 +29,18 @@ def check_command_stamp(stamp: float, newest: float) -> None:
     if stamp > newest + STAMP_TOLERANCE:
         raise ValueError(f"stamp {stamp:.6f} s is later than the newest state ({newest:.6f} s): "
                          "a command answers a published state, or is unstamped")
+
+
+def check_pressure_image(image: np.ndarray, rows: int, cols: int,
+                         what: str = "tactile image") -> np.ndarray:
+    """The image as a float array if it is a ``rows x cols`` pressure image in [0, 1];
+    ValueError naming `what` otherwise."""
+    img = np.asarray(image, dtype=float)
+    if img.shape != (rows, cols):
+        raise ValueError(f"expected a {rows}x{cols} {what}, got {img.shape}")
+    if not np.all(np.isfinite(img)):
+        raise ValueError(f"{what} has non-finite values")
+    if img.min() < 0.0 or img.max() > 1.0:
+        raise ValueError(f"{what}: pressure must be in [0, 1], got [{img.min():g}, "
+                         f"{img.max():g}]")
+    return img

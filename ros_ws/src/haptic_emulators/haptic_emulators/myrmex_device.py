@@ -32,6 +32,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from haptic_common.validation import check_pressure_image
 from haptic_drivers import myrmex_protocol as mp
 
 DEVICE_TYPE = 0x01  # the public registration's "prototype"; the module's own id is not public
@@ -163,14 +164,7 @@ class MyrmexDevice:
             sent += 1
 
     def _raw(self, image: np.ndarray) -> np.ndarray:
-        img = np.asarray(image, dtype=np.float64)
-        if img.shape != (mp.ROWS, mp.COLS):
-            raise ValueError(f"the Myrmex image must be {mp.ROWS}x{mp.COLS}, got {img.shape}")
-        if not np.all(np.isfinite(img)):
-            raise ValueError("the Myrmex image has non-finite values")
-        if img.min() < 0.0 or img.max() > 1.0:
-            raise ValueError(f"the Myrmex image must be in [0, 1], got [{img.min():g}, "
-                             f"{img.max():g}]")
+        img = check_pressure_image(image, mp.ROWS, mp.COLS, "Myrmex image")
         return np.rint((1.0 - img) * mp.FULL_SCALE).astype(np.int64).ravel()
 
     def _emit(self, t: float, raw: np.ndarray) -> None:

@@ -25,6 +25,7 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
+from haptic_common.validation import check_pressure_image
 from haptic_description.robot import RobotConfig, default_robot
 
 CUBE_FILL = 0.9  # fraction of the pitch a cube covers, so neighbouring taxels stay apart
@@ -60,15 +61,7 @@ class PadGeometry:
 
 def check_image(image: np.ndarray, rows: int, cols: int) -> np.ndarray:
     """The image as float array if it is a ``rows x cols`` pressure image in [0, 1]."""
-    img = np.asarray(image, dtype=float)
-    if img.shape != (rows, cols):
-        raise ValueError(f"expected a {rows}x{cols} tactile image, got {img.shape}")
-    if not np.all(np.isfinite(img)):
-        raise ValueError("tactile image has non-finite values")
-    if img.min() < 0.0 or img.max() > 1.0:
-        raise ValueError(f"tactile pressure must be in [0, 1], got [{img.min():g}, "
-                         f"{img.max():g}]")
-    return img
+    return check_pressure_image(image, rows, cols)
 
 
 def to_mono8(image: np.ndarray, upscale: int = 1) -> np.ndarray:

@@ -37,14 +37,14 @@ render: build
 	MUJOCO_GL=egl $(RUN) haptic_sim_render --out out/render
 
 # The cached 41 x 41 x 4 dataset, recorded through the graph (resumable: rerun after a stop).
-DATASET := ros_ws/src/ham_agent/data/haptic_glances.h5
+DATASET := ros_ws/src/haptic_dataset/data/haptic_glances.h5
 dataset: build
 	$(RUN) collect_dataset --out $(DATASET) --parts out/haptic_glances.parts
 
-# One HAM per glance count 1..10, learned and random-pose policies, into ham_agent/models/.
+# One HAM per glance count 1..10, learned and random-pose policies, into ham_learning/models/.
 # `make models RAY=auto` (or RAY=HEAD:PORT): one Ray task per model on that cluster instead.
 models: build
-	$(RUN) ham_train --all $(if $(RAY),--ray $(RAY),--jobs 2) --out ros_ws/src/ham_agent/models
+	$(RUN) ham_train --all $(if $(RAY),--ray $(RAY),--jobs 2) --out ros_ws/src/ham_learning/models
 
 # Dataset atlas, learning curves and the policy's glance heat map (docs/).
 plots: build

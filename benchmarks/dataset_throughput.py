@@ -32,9 +32,9 @@ if "haptic_bringup" not in os.environ.get("AMENT_PREFIX_PATH", ""):  # re-exec i
              [str(REPO / "tools" / "ros_env.sh"), sys.executable, *sys.argv])
 
 import numpy as np  # noqa: E402
-from ham_agent.dataset import DatasetSpec, load_dataset, load_row  # noqa: E402
-from haptic_bringup.collect import provenance_diff  # noqa: E402
 from haptic_bringup.processes import resolve_executable  # noqa: E402
+from haptic_bringup.provenance import provenance_diff  # noqa: E402
+from haptic_dataset.dataset import DatasetSpec, load_dataset, load_row  # noqa: E402
 
 
 def subset_config(full: DatasetSpec, x_lim: float, x_count: int, phi_count: int) -> str:

@@ -22,7 +22,7 @@ if "haptic_bringup" not in os.environ.get("AMENT_PREFIX_PATH", ""):  # re-exec i
              [str(REPO / "tools" / "ros_env.sh"), sys.executable, *sys.argv])
 
 import numpy as np  # noqa: E402
-from ham_agent.envs.cached import CachedGlances, HapticGlanceEnv, HapticGlanceVectorEnv  # noqa: E402
+from ham_learning.envs.cached import CachedGlances, HapticGlanceEnv, HapticGlanceVectorEnv  # noqa: E402
 
 
 def scalar_eps(data: CachedGlances, glances: int, seconds: float) -> float:

@@ -7,7 +7,7 @@ each for the same sim/wall budget:
              sensors evaluated in the last step only), to separate ROS cost from decimation
   node       the real sim_node process at real_time_factor 0, publishing at its YAML rates;
              its sim time is read from /clock by this process over a wall-clock window
-ratio = node / bare (the issue's figure); ratio_ros = node / bare_same.
+ratio = node / bare (the headline figure); ratio_ros = node / bare_same.
 
 Run: .venv/bin/python benchmarks/sim_rtf.py   (needs the built workspace: `make build`)
 """

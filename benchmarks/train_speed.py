@@ -3,7 +3,7 @@ and matmul setting.
 
 For each gradient mode (`full`: backprop through every glance; `last_glance`: through the last
 one, the earlier glances' LSTM state an input) and each matmul setting (`auto`, as ham.yaml
-ships it, resolved on this CPU by ham_agent.arithmetic; `float32`; `bfloat16`), side by side:
+ships it, resolved on this CPU by ham_learning.arithmetic; `float32`; `bfloat16`), side by side:
 
   train      the real Trainer.step (policy sampling, dataset lookup, REINFORCE + NLL +
              baseline losses, fused Adam) on the shipped dataset (or the synthetic one if
@@ -38,14 +38,15 @@ if "haptic_bringup" not in os.environ.get("AMENT_PREFIX_PATH", ""):  # re-exec i
              [str(REPO / "tools" / "ros_env.sh"), sys.executable, *sys.argv])
 
 import torch  # noqa: E402
-from ham_agent.arithmetic import SETTINGS, cpu_arithmetic, resolve_matmul  # noqa: E402
-from ham_agent.dataset import load_dataset  # noqa: E402
-from ham_agent.lookup import GlanceTable  # noqa: E402
-from ham_agent.model import GRADIENT_MODES, HAM, HamConfig  # noqa: E402
-from ham_agent.paths import default_dataset_path  # noqa: E402
-from ham_agent.synthetic import make_synthetic  # noqa: E402
-from ham_agent.train import TrainConfig, Trainer, load_config  # noqa: E402
+from ham_learning.arithmetic import SETTINGS, cpu_arithmetic, resolve_matmul  # noqa: E402
+from ham_learning.model import GRADIENT_MODES, HAM, HamConfig  # noqa: E402
+from ham_learning.train_config import TrainConfig, load_config  # noqa: E402
+from ham_learning.trainer import Trainer  # noqa: E402
 from haptic_common.machine import cpu_model  # noqa: E402
+from haptic_dataset.dataset import load_dataset  # noqa: E402
+from haptic_dataset.lookup import GlanceTable  # noqa: E402
+from haptic_dataset.paths import default_dataset_path  # noqa: E402
+from haptic_dataset.synthetic import make_synthetic  # noqa: E402
 
 
 def bare(model_cfg: HamConfig, tc: TrainConfig, steps: int) -> float:

@@ -7,7 +7,7 @@ import math
 
 import pytest
 from action_msgs.msg import GoalStatus
-from ham_agent.paths import default_models_dir
+from ham_learning.paths import default_models_dir
 from haptic_bringup.graph_spec import share_dir
 from haptic_msgs.action import ExecuteGlance, IdentifyObject
 from haptic_msgs.msg import ObjectBelief

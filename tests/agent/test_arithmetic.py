@@ -1,4 +1,4 @@
-"""The per-CPU matmul choice (ham_agent.arithmetic): `auto` is bfloat16 only on CPUs with
+"""The per-CPU matmul choice (ham_learning.arithmetic): `auto` is bfloat16 only on CPUs with
 native bf16 matrix units, the choice reaches the trainer, the metrics and the agent's step,
 and it is not part of a model's fingerprint (old checkpoints and resume files still match)."""
 
@@ -9,24 +9,20 @@ from pathlib import Path
 
 import pytest
 import torch
-from ham_agent.arithmetic import (
+from ham_learning.arithmetic import (
     CpuArithmetic,
     cpu_arithmetic,
     inference_context,
     resolve_matmul,
 )
-from ham_agent.dataset import load_dataset
-from ham_agent.lookup import GlanceTable
-from ham_agent.model import HAM, HamConfig
-from ham_agent.paths import metrics_path
-from ham_agent.synthetic import make_synthetic
-from ham_agent.train import (
-    TrainConfig,
-    Trainer,
-    fingerprint,
-    finished_metrics,
-    train,
-)
+from ham_learning.model import HAM, HamConfig
+from ham_learning.paths import metrics_path
+from ham_learning.resume import fingerprint
+from ham_learning.train_config import TrainConfig
+from ham_learning.trainer import Trainer, finished_metrics, train
+from haptic_dataset.dataset import load_dataset
+from haptic_dataset.lookup import GlanceTable
+from haptic_dataset.synthetic import make_synthetic
 
 AVX2 = CpuArithmetic("AVX2", amx_bf16=False, avx512_bf16=False)
 ZEN4 = CpuArithmetic("AVX512", amx_bf16=False, avx512_bf16=True)
@@ -82,7 +78,7 @@ def test_the_dtype_is_not_part_of_the_fingerprint(ds, tmp_path: Path) -> None:
     tc = TrainConfig(glances=2, steps=4, eval_every=4, eval_batches=1, batch_size=16,
                      matmul="float32")
     train(ds, HamConfig(), tc, out, progress=False)
-    from ham_agent.train import dataset_digest
+    from ham_learning.resume import dataset_digest
 
     auto_fp = fingerprint(dataset_digest(ds), HamConfig(),
                           TrainConfig(glances=2, steps=4, eval_every=4, eval_batches=1,
@@ -124,8 +120,10 @@ def test_the_agent_step_under_each_dtype() -> None:
 def test_the_shipped_models_are_finished_models_of_ham_yaml() -> None:
     """`make models` with `matmul: auto` skips every shipped model (trained when ham.yaml
     said bfloat16): the same fingerprint, on any CPU."""
-    from ham_agent.paths import default_dataset_path, default_models_dir, model_name
-    from ham_agent.train import dataset_digest, load_config
+    from ham_learning.paths import default_models_dir, model_name
+    from ham_learning.resume import dataset_digest
+    from ham_learning.train_config import load_config
+    from haptic_dataset.paths import default_dataset_path
 
     cfg = load_config()
     digest = dataset_digest(load_dataset(default_dataset_path()))

@@ -1,5 +1,5 @@
-"""Issue 12: training through the simulator's tactile defects and for objects placed a little
-off (ham_agent.augment)."""
+"""Training through the simulator's tactile defects and for objects placed a little
+off (ham_learning.augment)."""
 
 from __future__ import annotations
 
@@ -10,20 +10,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from ham_agent import augment
-from ham_agent.augment import TactileAugment, yaw_images
-from ham_agent.dataset import load_dataset
-from ham_agent.lookup import PHI_SCALE, GlanceTable, normalise_pressure
-from ham_agent.model import HamConfig
-from ham_agent.synthetic import make_synthetic
-from ham_agent.train import (
-    ARITHMETIC_FIELDS,
-    AUGMENT_FIELDS,
-    TrainConfig,
-    Trainer,
-    fingerprint,
-    main,
-)
+from ham_learning import augment
+from ham_learning.augment import TactileAugment, yaw_images
+from ham_learning.model import HamConfig
+from ham_learning.resume import ARITHMETIC_FIELDS, AUGMENT_FIELDS, fingerprint
+from ham_learning.train_cli import main
+from ham_learning.train_config import TrainConfig
+from ham_learning.trainer import Trainer
+from haptic_dataset.dataset import load_dataset
+from haptic_dataset.lookup import PHI_SCALE, GlanceTable, normalise_pressure
+from haptic_dataset.synthetic import make_synthetic
 
 
 def test_each_defect_does_what_the_simulator_does_and_failed_glances_stay_blank() -> None:
@@ -74,7 +70,7 @@ def test_the_trainer_reads_augmented_glances_and_the_fingerprint_knows(tmp_path:
     # off (the default) leaves the fields out: models trained before them still match
     fp_clean = fingerprint("d", HamConfig(), TrainConfig(glances=2))
     assert not any(k.startswith("noise_") for k in fp_clean["training"])
-    # (the matmul dtype is arithmetic, never an input: ham_agent.arithmetic)
+    # (the matmul dtype is arithmetic, never an input: ham_learning.arithmetic)
     assert set(fp_clean["training"]) == (set(asdict(TrainConfig())) - set(AUGMENT_FIELDS)
                                          - set(ARITHMETIC_FIELDS))
     fp = fingerprint("d", HamConfig(), noisy.tc)["training"]

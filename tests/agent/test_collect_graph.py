@@ -10,8 +10,8 @@ import time
 from pathlib import Path
 
 import numpy as np
-from ham_agent.dataset import DatasetSpec, load_dataset
 from haptic_bringup.processes import resolve_executable
+from haptic_dataset.dataset import DatasetSpec, load_dataset
 
 CONFIG = """\
 dataset:

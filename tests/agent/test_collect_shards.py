@@ -13,10 +13,11 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
-from ham_agent.dataset import STORED, DatasetSpec, load_dataset, part_path, save_row
-from ham_agent.synthetic import synthetic_row
 from haptic_bringup import collect
 from haptic_bringup.processes import resolve_executable
+from haptic_bringup.provenance import VERSION
+from haptic_dataset.dataset import STORED, DatasetSpec, load_dataset, part_path, save_row
+from haptic_dataset.synthetic import synthetic_row
 
 CONFIG = """\
 dataset:
@@ -25,7 +26,7 @@ dataset:
   x: {min: -0.5, max: 0.5, count: 5}
   phi_over_pi: {min: -0.1, max: 0.1, count: 3}
 """
-PROV = {"collector": collect.VERSION, "git_commit": "0123abcd", "mujoco": "9.9.9",
+PROV = {"collector": VERSION, "git_commit": "0123abcd", "mujoco": "9.9.9",
         "numpy": "2.0.0", "python": "3.11.0",
         "source_sha256": {"haptic_sim/config/world.yaml": "aaaa", "haptic_sim/config/sim.yaml":
                           "bbbb"}}

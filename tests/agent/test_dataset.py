@@ -8,7 +8,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
-from ham_agent.dataset import (
+from haptic_dataset.dataset import (
     DatasetError,
     DatasetSpec,
     Row,
@@ -18,7 +18,7 @@ from ham_agent.dataset import (
     part_path,
     save_row,
 )
-from ham_agent.synthetic import make_synthetic, synthetic_row, synthetic_spec
+from haptic_dataset.synthetic import make_synthetic, synthetic_row, synthetic_spec
 
 
 @pytest.fixture(scope="module")
@@ -122,7 +122,7 @@ def test_bad_dataset_configs_are_rejected() -> None:
 
 
 def test_atlas_renders_every_object(synth: Path, tmp_path: Path) -> None:
-    from ham_agent.atlas import main
+    from haptic_dataset.atlas import main
 
     out = tmp_path / "atlas.png"
     assert main(["--dataset", str(synth), "--out", str(out), "--every", "4"]) == 0
@@ -133,7 +133,7 @@ def test_atlas_renders_every_object(synth: Path, tmp_path: Path) -> None:
 def test_the_force_map_names_every_glance_over_the_bound(synth: Path, tmp_path: Path) -> None:
     import dataclasses
 
-    from ham_agent.force_map import force_figures, main, render_forces
+    from haptic_dataset.force_map import force_figures, main, render_forces
 
     ds = load_dataset(synth)
     peak = np.full_like(ds.peak_force, 3.0)

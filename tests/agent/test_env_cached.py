@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 import torch
 from gymnasium.utils.env_checker import check_env
-from ham_agent.envs.cached import CachedGlances, HapticGlanceEnv, HapticGlanceVectorEnv
-from ham_agent.envs.spaces import NO_GLANCE
-from ham_agent.lookup import normalise_pressure
-from ham_agent.paths import default_dataset_path
+from ham_learning.envs.cached import CachedGlances, HapticGlanceEnv, HapticGlanceVectorEnv
+from ham_learning.envs.spaces import NO_GLANCE
+from haptic_dataset.lookup import normalise_pressure
+from haptic_dataset.paths import default_dataset_path
 
 pytestmark = pytest.mark.skipif(not default_dataset_path().is_file(), reason="no dataset")
 

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 from ham_agent.envs import ENV_ID
-from ham_agent.envs.cached import HapticGlanceEnv
 from ham_agent.envs.live import LiveHapticGlanceEnv
+from ham_learning.envs.cached import HapticGlanceEnv
 from haptic_msgs.action import ExecuteGlance
 from std_srvs.srv import Trigger
 

@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import pytest
 import torch
-from ham_agent.envs.cached import CachedGlances, HapticGlanceVectorEnv
-from ham_agent.envs.ham_env_training import EnvSensor, env_trainer
-from ham_agent.model import HamConfig
-from ham_agent.paths import default_dataset_path
-from ham_agent.rollouts import evaluate_policy
-from ham_agent.train import TrainConfig, Trainer
+from ham_learning.envs.cached import CachedGlances, HapticGlanceVectorEnv
+from ham_learning.envs.ham_env_training import EnvSensor, env_trainer
+from ham_learning.model import HamConfig
+from ham_learning.rollouts import evaluate_policy
+from ham_learning.train_config import TrainConfig
+from ham_learning.trainer import Trainer
+from haptic_dataset.paths import default_dataset_path
 
 pytestmark = pytest.mark.skipif(not default_dataset_path().is_file(), reason="no dataset")
 
@@ -64,7 +65,7 @@ def test_ham_trained_through_the_env_beats_chance(data) -> None:
 
 def test_recurrent_ppo_trains_and_evaluates(data) -> None:
     pytest.importorskip("sb3_contrib")
-    from ham_agent.envs.baseline_sb3 import train
+    from ham_learning.envs.baseline_sb3 import train
 
     m = train(glances=2, timesteps=300, seed=0, n_envs=4, eval_episodes=20, data=data)
     acc = m["eval"]["accuracy_by_glance"]

@@ -8,12 +8,13 @@ from pathlib import Path
 
 import pytest
 import torch
-from ham_agent.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
-from ham_agent.dataset import load_dataset
-from ham_agent.lookup import PHI_SCALE, GlanceTable
-from ham_agent.model import HAM, HamConfig, ham_loss
-from ham_agent.synthetic import make_synthetic
-from ham_agent.train import TrainConfig, Trainer, load_config, train
+from ham_learning.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from ham_learning.model import HAM, HamConfig, ham_loss
+from ham_learning.train_config import TrainConfig, load_config
+from ham_learning.trainer import Trainer, train
+from haptic_dataset.dataset import load_dataset
+from haptic_dataset.lookup import PHI_SCALE, GlanceTable
+from haptic_dataset.synthetic import make_synthetic
 
 
 @pytest.fixture(scope="module")
@@ -222,8 +223,8 @@ def test_learning_rate_schedule(table: GlanceTable) -> None:
 
 
 def test_eval_table_and_plots_from_checkpoints(ds, tmp_path: Path, capsys) -> None:
-    from ham_agent.evaluate import main_eval, main_plot
-    from ham_agent.paths import model_name
+    from ham_learning.evaluate import main_eval, main_plot
+    from ham_learning.paths import model_name
 
     data = tmp_path / "syn.h5"
     make_synthetic(data)
@@ -246,7 +247,7 @@ def test_eval_table_and_plots_from_checkpoints(ds, tmp_path: Path, capsys) -> No
 
 
 def test_stop_when_sure_answers_at_the_first_sure_glance() -> None:
-    from ham_agent.rollouts import stop_when_sure
+    from ham_learning.rollouts import stop_when_sure
 
     p = torch.tensor([  # 3 episodes x 3 glances x 2 classes (probabilities)
         [[0.6, 0.4], [0.95, 0.05], [0.2, 0.8]],  # sure (and right) at glance 2, wrong later
@@ -261,8 +262,8 @@ def test_stop_when_sure_answers_at_the_first_sure_glance() -> None:
 
 
 def test_stop_when_sure_curves_and_the_chosen_rule(ds, tmp_path: Path, capsys) -> None:
-    from ham_agent.evaluate import best_stop_rule, main_eval
-    from ham_agent.paths import model_name
+    from ham_learning.evaluate import best_stop_rule, main_eval
+    from ham_learning.paths import model_name
 
     data = tmp_path / "syn.h5"
     make_synthetic(data)

@@ -1,4 +1,4 @@
-"""Issue 12: the paper's online evaluation. The protocol and its tables as plain data, the
+"""The paper's online evaluation. The protocol and its tables as plain data, the
 simulator's sensor-noise option, and `ham_online_eval --quick` through the real graph (sim +
 controllers + glance controller + ham_agent as processes), resumed and refused."""
 

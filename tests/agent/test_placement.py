@@ -1,4 +1,4 @@
-"""Issue 12: the shipped models identify objects placed a little off (+-1 cm, +-5 deg), as a lab
+"""The shipped models identify objects placed a little off (+-1 cm, +-5 deg), as a lab
 places them by hand, in the zone they were not trained in.
 
 The glances are real MuJoCo glances in the plain loop (conftest's `plain_arm`: the graph's
@@ -15,10 +15,10 @@ import math
 import numpy as np
 import pytest
 import torch
-from ham_agent.checkpoint import load_checkpoint
-from ham_agent.lookup import PHI_SCALE, normalise_pressure
 from ham_agent.online_eval import Jitter, plan
-from ham_agent.paths import default_models_dir
+from ham_learning.checkpoint import load_checkpoint
+from ham_learning.paths import default_models_dir
+from haptic_dataset.lookup import PHI_SCALE, normalise_pressure
 
 ZONE = "zone_2"
 JITTER = Jitter.parse("0.01,0.01,5")

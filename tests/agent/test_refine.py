@@ -1,4 +1,4 @@
-"""Issue 12: online refinement. The REINFORCE core on live-style episodes (no ROS: the glances
+"""Online refinement. The REINFORCE core on live-style episodes (no ROS: the glances
 come from a synthetic dataset's lookup), and the agent's `refine_ham` action through the real
 graph (sim + controllers + glance controller + ham_agent as processes)."""
 
@@ -13,16 +13,17 @@ import numpy as np
 import pytest
 import torch
 from action_msgs.msg import GoalStatus
-from ham_agent.checkpoint import load_checkpoint
-from ham_agent.dataset import load_dataset
-from ham_agent.lookup import GlanceTable, normalise_pressure
-from ham_agent.model import HAM, HamConfig
-from ham_agent.paths import default_models_dir
-from ham_agent.refine import BestSnapshot, LiveRefiner, RefineConfig
-from ham_agent.synthetic import make_synthetic
-from ham_agent.train import TrainConfig, train
+from ham_learning.checkpoint import load_checkpoint
+from ham_learning.model import HAM, HamConfig
+from ham_learning.paths import default_models_dir
+from ham_learning.refine import BestSnapshot, LiveRefiner, RefineConfig
+from ham_learning.train_config import TrainConfig
+from ham_learning.trainer import train
 from haptic_bringup.graph_spec import share_dir
 from haptic_common.zones import PHI_LIMIT
+from haptic_dataset.dataset import load_dataset
+from haptic_dataset.lookup import GlanceTable, normalise_pressure
+from haptic_dataset.synthetic import make_synthetic
 from haptic_msgs.action import RefineHam
 
 

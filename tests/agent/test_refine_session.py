@@ -1,4 +1,4 @@
-"""The refinement session (ham_agent.refine.RefineSession) over episode runners, no ROS: one
+"""The refinement session (ham_learning.refine.RefineSession) over episode runners, no ROS: one
 stack running the episodes one by one, several stacks running each update's episodes in any
 order on copies of the model, and today's one-by-one loop all end at the same weights and the
 same figures; a record of another model is refused."""
@@ -11,18 +11,18 @@ import math
 import numpy as np
 import pytest
 import torch
-from ham_agent.dataset import load_dataset
-from ham_agent.lookup import GlanceTable
-from ham_agent.model import HAM, HamConfig
-from ham_agent.refine import (
+from ham_learning.model import HAM, HamConfig
+from ham_learning.refine import (
     LiveRefiner,
     RefineConfig,
     RefineSession,
     greedy_answer,
     policy_episode,
 )
-from ham_agent.synthetic import make_synthetic
 from haptic_common.zones import PHI_LIMIT
+from haptic_dataset.dataset import load_dataset
+from haptic_dataset.lookup import GlanceTable
+from haptic_dataset.synthetic import make_synthetic
 
 GLANCES, BUDGET, BATCH = 2, 20, 4  # 10 episodes: updates after 4 and 8, 2 episodes left over
 

@@ -1,4 +1,4 @@
-"""Issue 12: training inside the agent node. `train_ham` runs the same trainer as `ham_train`
+"""Training inside the agent node. `train_ham` runs the same trainer as `ham_train`
 in the running ham_agent (real processes over DDS); the node then serves the new model;
 a cancelled training keeps its state; bad goals are refused."""
 
@@ -9,10 +9,10 @@ from pathlib import Path
 import pytest
 import torch
 from action_msgs.msg import GoalStatus
-from ham_agent.checkpoint import load_checkpoint
-from ham_agent.synthetic import make_synthetic
+from ham_learning.checkpoint import load_checkpoint
 from haptic_bringup.graph_spec import share_dir
 from haptic_common.zones import PHI_LIMIT
+from haptic_dataset.synthetic import make_synthetic
 from haptic_msgs.action import IdentifyObject, TrainHam
 from haptic_msgs.srv import PlaceObject
 

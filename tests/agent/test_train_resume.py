@@ -1,4 +1,4 @@
-"""Resumable training (issue 14 item 6): an interrupted run, resumed, ends bit-identical to an
+"""Resumable training: an interrupted run, resumed, ends bit-identical to an
 uninterrupted one (weights and learning curve); resume files of other inputs or damaged ones
 are refused naming the file; a real Ctrl-C (SIGINT) to `ham_train` and to `ham_train --all`
 (worker processes) stops cleanly and the same command resumes, skipping finished models."""
@@ -19,20 +19,15 @@ from pathlib import Path
 import pytest
 import torch
 import yaml
-from ham_agent.checkpoint import load_checkpoint
-from ham_agent.dataset import load_dataset
-from ham_agent.model import HamConfig
-from ham_agent.paths import metrics_path
-from ham_agent.synthetic import make_synthetic
-from ham_agent.train import (
-    ResumeError,
-    TrainConfig,
-    TrainingInterrupted,
-    load_config,
-    main,
-    resume_path,
-    train,
-)
+from ham_learning.checkpoint import load_checkpoint
+from ham_learning.model import HamConfig
+from ham_learning.paths import metrics_path
+from ham_learning.resume import ResumeError, TrainingInterrupted, resume_path
+from ham_learning.train_cli import main
+from ham_learning.train_config import TrainConfig, load_config
+from ham_learning.trainer import train
+from haptic_dataset.dataset import load_dataset
+from haptic_dataset.synthetic import make_synthetic
 
 # tiny: 40 steps, evaluations every 10, batch 16 (the default bfloat16 matmuls)
 TC = TrainConfig(glances=3, steps=40, batch_size=16, eval_every=10, eval_batches=2, seed=7)
@@ -145,7 +140,7 @@ def _config(tmp: Path, **training) -> Path:
 def _ham_train(*args: str) -> Iterator[subprocess.Popen]:
     """`ham_train args` in its own process group (as a shell job); killed, with any worker
     processes, when the test ends."""
-    proc = subprocess.Popen([sys.executable, "-m", "ham_agent.train", *args],
+    proc = subprocess.Popen([sys.executable, "-m", "ham_learning.train_cli", *args],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env={**os.environ, "PYTHONUNBUFFERED": "1"},
                             start_new_session=True)

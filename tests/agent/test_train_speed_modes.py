@@ -6,12 +6,13 @@ from __future__ import annotations
 
 import pytest
 import torch
-from ham_agent.dataset import load_dataset
-from ham_agent.lookup import GlanceTable
-from ham_agent.model import HAM, HamConfig, ham_loss
-from ham_agent.rollouts import evaluate_policy
-from ham_agent.synthetic import make_synthetic
-from ham_agent.train import TrainConfig, load_config, train
+from ham_learning.model import HAM, HamConfig, ham_loss
+from ham_learning.rollouts import evaluate_policy
+from ham_learning.train_config import TrainConfig, load_config
+from ham_learning.trainer import train
+from haptic_dataset.dataset import load_dataset
+from haptic_dataset.lookup import GlanceTable
+from haptic_dataset.synthetic import make_synthetic
 
 
 @pytest.fixture(scope="module")

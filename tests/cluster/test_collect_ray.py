@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from ham_agent.dataset import DatasetSpec, load_dataset
 from haptic_bringup.processes import resolve_executable
+from haptic_dataset.dataset import DatasetSpec, load_dataset
 from ray_sockets import ray_sockets, ray_sockets_off_loopback
 
 CONFIG = """\

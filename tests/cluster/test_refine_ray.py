@@ -7,8 +7,8 @@ import subprocess
 from pathlib import Path
 
 import torch
-from ham_agent.checkpoint import load_checkpoint
-from ham_agent.paths import default_models_dir
+from ham_learning.checkpoint import load_checkpoint
+from ham_learning.paths import default_models_dir
 from haptic_bringup.processes import resolve_executable
 
 

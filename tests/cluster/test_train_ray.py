@@ -19,20 +19,16 @@ from pathlib import Path
 import pytest
 import torch
 import yaml
-from ham_agent.checkpoint import load_checkpoint
-from ham_agent.dataset import load_dataset
-from ham_agent.model import HamConfig
-from ham_agent.paths import metrics_path
-from ham_agent.synthetic import make_synthetic
-from ham_agent.train import (
-    TrainConfig,
-    TrainingInterrupted,
-    load_config,
-    main,
-    resume_path,
-    train,
-)
+from ham_learning.checkpoint import load_checkpoint
+from ham_learning.model import HamConfig
+from ham_learning.paths import metrics_path
+from ham_learning.resume import TrainingInterrupted, resume_path
+from ham_learning.train_cli import main
+from ham_learning.train_config import TrainConfig, load_config
+from ham_learning.trainer import train
 from haptic_bringup.processes import resolve_executable
+from haptic_dataset.dataset import load_dataset
+from haptic_dataset.synthetic import make_synthetic
 
 MODELS = ("ham_g01.pt", "ham_g02.pt")
 
@@ -55,7 +51,7 @@ def _args(data: tuple[Path, Path], out: Path, steps: int = 30,
 
 
 def _ham_train(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
-    cmd = [str(resolve_executable("ham_agent", "ham_train")), *args]
+    cmd = [str(resolve_executable("ham_learning", "ham_train")), *args]
     return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
 
 
@@ -121,7 +117,7 @@ def test_ctrl_c_keeps_each_running_model_as_a_local_resume_file(ray_cluster, dat
     resume file, the waiting one is cancelled."""
     out = tmp_path / "models"
     steps = 2000  # far more than the test waits for: both tasks are mid-run at the Ctrl-C
-    cmd = [str(resolve_executable("ham_agent", "ham_train")),
+    cmd = [str(resolve_executable("ham_learning", "ham_train")),
            *_args(data, out, steps, glances=(1, 2, 3)), "--ray", ray_cluster.address]
     since = time.time() - 1
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
@@ -188,7 +184,7 @@ def test_a_task_whose_node_is_lost_runs_again_to_the_same_weights(ray_cluster, d
     extra = ray_cluster.add_worker()
     on_extra = f"ham_train_ray_{extra.node_id[:12]}_*"  # train_task's directory there
     out = tmp_path / "models"
-    cmd = [str(resolve_executable("ham_agent", "ham_train")),
+    cmd = [str(resolve_executable("ham_learning", "ham_train")),
            *_args(data, out, steps, glances), "--ray", ray_cluster.address]
     since = time.time() - 1
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

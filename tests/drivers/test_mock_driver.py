@@ -8,10 +8,11 @@ import math
 import numpy as np
 import pytest
 from action_msgs.msg import GoalStatus
-from ham_agent.dataset import load_dataset
-from ham_agent.paths import default_dataset_path, default_models_dir
+from ham_learning.paths import default_models_dir
 from haptic_bringup.graph_spec import share_dir
 from haptic_common.zones import ZoneConfig, zone_sensor_pose
+from haptic_dataset.dataset import load_dataset
+from haptic_dataset.paths import default_dataset_path
 from haptic_description.kinematics import Kinematics
 from haptic_description.robot import default_robot
 from haptic_drivers.mock_robot import MockRobot

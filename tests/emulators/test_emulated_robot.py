@@ -11,7 +11,7 @@ import time
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
-from ham_agent.paths import default_models_dir
+from ham_learning.paths import default_models_dir
 from haptic_bringup.emulation import with_emulator
 from haptic_bringup.graph_spec import load_graph
 from haptic_bringup.processes import resolve_executable

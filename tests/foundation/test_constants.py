@@ -107,9 +107,9 @@ def test_rates_and_geometry_agree_with_their_owner() -> None:
 def test_the_pose_space_has_one_source() -> None:
     """+-0.3 pi: haptic_common.zones; the HAM's normalisation, the dataset grid and the glance
     machine read it from there (no restated literal in the code)."""
-    from ham_agent.dataset import DatasetSpec
-    from ham_agent.lookup import PHI_SCALE
     from haptic_common.zones import PHI_LIMIT
+    from haptic_dataset.dataset import DatasetSpec
+    from haptic_dataset.lookup import PHI_SCALE
 
     assert PHI_SCALE == PHI_LIMIT == pytest.approx(0.3 * math.pi)
     spec = DatasetSpec.load()

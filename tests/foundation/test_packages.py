@@ -76,8 +76,11 @@ def test_package_xml_declares_what_the_code_imports_and_runs(package: str) -> No
     assert not unused, f"{package}/package.xml declares unused {sorted(unused)}"
 
 
-@pytest.mark.parametrize("package", ["haptic_common", "haptic_description",
-                                     "haptic_glance_controller", "ham_agent", "haptic_drivers"])
+ROBOT_SIDE = ["haptic_common", "haptic_description", "haptic_glance_controller",
+              "haptic_dataset", "ham_learning", "ham_agent", "haptic_drivers"]
+
+
+@pytest.mark.parametrize("package", ROBOT_SIDE)
 def test_robot_side_packages_do_not_depend_on_the_simulator(package: str) -> None:
     deps, _ = declared(package)
     assert not (imports_of(package) | deps) & NOT_ON_ROBOT
@@ -87,8 +90,7 @@ def test_robot_side_modules_import_with_the_simulator_unimportable() -> None:
     """Every module of the robot-side packages imports in a process where `haptic_sim` (and,
     for haptic_common, `mujoco` too) cannot be imported."""
     modules = []
-    for package in ("haptic_common", "haptic_description", "haptic_glance_controller",
-                    "ham_agent", "haptic_drivers"):
+    for package in ROBOT_SIDE:
         for path in sorted((SRC / package / package).glob("*.py")):
             modules.append(f"{package}.{path.stem}" if path.stem != "__init__" else package)
     script = textwrap.dedent(f"""
@@ -128,3 +130,48 @@ def test_benchmarks_import_no_test_module() -> None:
                      if isinstance(n, ast.ImportFrom) and n.module and not n.level}
         assert not imported & tests, f"{bench.name} imports test modules {imported & tests}"
         assert '"tests"' not in bench.read_text(), f"{bench.name} puts tests/ on its path"
+
+
+# Modules that are no node (*_node.py) and no command line (*_cli.py) but talk to a graph.
+ROS_MODULES = {
+    "haptic_common": {"qos", "spinning", "operator"},  # the helpers every node shell uses
+    "haptic_sim": {"sim_backend"},  # the sim node's backend publishes the sim clock
+    "haptic_bringup": {"conformance_checks", "graph_harness", "graph_monitor", "robot_stack",
+                       "wait_for_driver"},  # launch-time tools that watch a running graph
+    "ham_agent": {"live",  # the live environment: glances through the running graph
+                  "online_eval_client"},  # the online protocol's client program
+}
+ROS_FREE = ["haptic_description", "haptic_dataset", "ham_learning"]
+
+
+@pytest.mark.parametrize("package", PY_PACKAGES)
+def test_rclpy_only_in_nodes_clis_and_the_listed_ros_modules(package: str) -> None:
+    """The cores run without ROS: rclpy is imported by node and CLI modules, and by the few
+    modules ROS_MODULES lists, nowhere else (and never in a ROS-free package)."""
+    allowed = ROS_MODULES.get(package, set())
+    for path in sorted((SRC / package / package).rglob("*.py")):
+        tree = ast.parse(path.read_text())
+        uses = any((isinstance(n, ast.Import) and any(a.name.split(".")[0] == "rclpy"
+                                                       for a in n.names))
+                   or (isinstance(n, ast.ImportFrom) and n.level == 0 and n.module
+                       and n.module.split(".")[0] == "rclpy") for n in ast.walk(tree))
+        if not uses:
+            continue
+        where = path.relative_to(SRC)
+        assert package not in ROS_FREE, f"{where}: {package} runs without ROS"
+        assert (path.stem.endswith(("_node", "_cli")) or path.stem in allowed), (
+            f"{where} imports rclpy: move the ROS part into a node or CLI module")
+
+
+def test_the_ros_free_packages_declare_no_ros_dependency() -> None:
+    for package in ROS_FREE:
+        deps, _ = declared(package)
+        assert not deps & (ROS - {"ament_index_python"}), f"{package}: {sorted(deps & ROS)}"
+
+
+@pytest.mark.parametrize("package", PY_PACKAGES)
+def test_executables_install_where_ros_finds_them(package: str) -> None:
+    """`lib/<package>/` (what `ros2 run` and haptic_launch look in), set by setup.cfg."""
+    text = (SRC / package / "setup.cfg").read_text()
+    assert f"script_dir=$base/lib/{package}" in text
+    assert f"install_scripts=$base/lib/{package}" in text

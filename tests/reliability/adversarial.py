@@ -1,4 +1,4 @@
-"""The adversarial glance set of issue 14 (item 5), through the real glance graph.
+"""The adversarial glance set, through the real glance graph.
 
 Glances the dataset never asks for: random poses over the whole pose space, empty zones, objects
 placed off-centre and rotated, and an unexpected tall obstacle (a 12 cm box, twice the tallest

@@ -1,5 +1,5 @@
 """Peak contact force at the physics rate: plain-loop glances whose F/T is read at every 1 ms
-physics step, not only at the 125 Hz samples the nodes see (issue 14 item 4: the bound is
+physics step, not only at the 125 Hz samples the nodes see (the bound is
 1.2 x max_force on every pose; a rigid rim's impact lasts a few milliseconds)."""
 
 from __future__ import annotations

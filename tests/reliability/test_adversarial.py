@@ -1,4 +1,4 @@
-"""Issue 14 item 5: the adversarial glance set through the real graph (a seeded 8-glance sample
+"""The adversarial glance set through the real graph (a seeded 8-glance sample
 here; `make reliability` runs the full set and writes the figures docs/reliability.md quotes)."""
 
 from __future__ import annotations

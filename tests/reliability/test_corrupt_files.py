@@ -1,4 +1,4 @@
-"""Issue 14 item 3 (files): every file a node or CLI reads, corrupted, gets a clear error naming
+"""Every file a node or CLI reads, corrupted, gets a clear error naming
 the file and the problem: a CLI exits non-zero with the message, a node exits with it (or, for
 a model the agent loads per goal, the goal's result says it).
 
@@ -34,14 +34,15 @@ import numpy as np
 import pytest
 import torch
 from action_msgs.msg import GoalStatus
-from ham_agent.checkpoint import CheckpointError, load_checkpoint
-from ham_agent.dataset import DatasetError, DatasetSpec, load_dataset
-from ham_agent.paths import default_dataset_path, default_models_dir
+from ham_learning.checkpoint import CheckpointError, load_checkpoint
+from ham_learning.paths import default_models_dir
 from haptic_bringup.graph_harness import RosGraph
 from haptic_bringup.graph_spec import share_dir
 from haptic_bringup.processes import DomainLease, resolve_executable, spawn, stop
 from haptic_common.parameters import ParameterFileError, check_declared
 from haptic_common.zones import ZoneConfig
+from haptic_dataset.dataset import DatasetError, DatasetSpec, load_dataset
+from haptic_dataset.paths import default_dataset_path
 from haptic_msgs.action import IdentifyObject
 from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
@@ -325,7 +326,7 @@ def test_truncated_or_flipped_datasets_are_refused(tmp_path_factory, cut, flips)
 
 
 def test_the_cli_names_a_damaged_dataset(tmp_path, capsys) -> None:
-    from ham_agent.atlas import main as atlas
+    from haptic_dataset.atlas import main as atlas
 
     path = tmp_path / "d.h5"
     path.write_bytes(DATASET.read_bytes()[:1000])
@@ -449,7 +450,7 @@ def test_a_checkpoint_cut_anywhere_is_refused(tmp_path_factory, cut) -> None:
 
 
 def test_the_cli_names_a_damaged_checkpoint(tmp_path, capsys) -> None:
-    from ham_agent.evaluate import main_eval
+    from ham_learning.evaluate import main_eval
 
     models = tmp_path / "models"
     models.mkdir()

@@ -1,4 +1,4 @@
-"""Issue 14, fail safe under faults: faults injected into the real graph (sim in lockstep,
+"""Fail safe under faults: faults injected into the real graph (sim in lockstep,
 Cartesian controller, glance controller, HAM agent as processes; tests/reliability/faults.py).
 
 Each node in turn is SIGKILLed or SIGSTOPped mid-glance (the glance in Go Down) or
@@ -9,7 +9,7 @@ wall of the fault (measured from just before the signal or request; every fallba
 longer), nothing hangs (every wait is bounded), the arm holds, and after the lost node is back
 (restarted, SIGCONT) the next glance or identification succeeds. How fast the error arrives is
 measured, not asserted (DEVELOPERS.md: speed by measurement, not timed assertions): each case
-prints it against ERROR_GOAL_S, issue 14's 2 s goal (typically ~1 s: the 1 s watchdogs; a
+prints it against ERROR_GOAL_S, the 2 s goal (typically ~1 s: the 1 s watchdogs; a
 loaded CI machine once delivered an abort 2.2 s after the fault).
 
 - driver (sim) lost: the controller's ControllerState ERROR "joint state stale ... driver
@@ -40,7 +40,7 @@ import numpy as np
 import pytest
 from action_msgs.msg import GoalStatus
 from faults import AGENT, CTRL, GLANCE, SIM, FaultStack
-from ham_agent.paths import default_models_dir
+from ham_learning.paths import default_models_dir
 from haptic_bringup.graph_harness import DDS_UDP_ONLY, RosGraph
 from haptic_common.messages import to_seconds
 from haptic_common.zones import ZoneConfig
@@ -55,7 +55,7 @@ from haptic_msgs.action import ExecuteGlance, IdentifyObject
 from haptic_msgs.msg import ContactEvent, ControllerState, GlanceState
 
 FULL = os.environ.get("HAPTIC_FULL_RELIABILITY") == "1"
-ERROR_GOAL_S = 2.0  # issue 14: a lost node is reported within 2 s wall (measured, printed)
+ERROR_GOAL_S = 2.0  # a lost node is reported within 2 s wall (measured, printed)
 # s wall: the asserted bound on fault -> reported error. The watchdogs fire at 1 s, and a lost
 # DDS sample is repaired at the next heartbeat (up to 3 s later: seen 3.47 s); the next slower
 # deadline (go_down_timeout 10 s, glance_timeout 60 s) would mean the watchdog missed it
@@ -145,8 +145,8 @@ def _since_rewind(rec, t: float) -> list:
 
 # ------------------------------------------------------------------ sim/reset
 def test_a_glance_started_right_after_a_reset_succeeds(stack, capsys):
-    """Issue 14 item 1: glance, sim/reset, glance used to end ERROR "driver restarted during
-    the glance" (the reset's rewound stamps raced the goal)."""
+    """Glance, sim/reset, glance: the reset's rewound stamps may race the second goal; the
+    glance controller re-syncs on the new clock instead of ending ERROR "driver restarted"."""
     assert stack.glance_now(0.2, 0.0).outcome == R.SUCCESS
     extra = []
     for i in range(5 if FULL else 2):

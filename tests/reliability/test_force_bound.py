@@ -1,4 +1,4 @@
-"""Issue 14 item 4: the contact force stays within 1.2 x max_force, read at the physics rate, on
+"""The contact force stays within 1.2 x max_force, read at the physics rate, on
 the poses that overloaded the pad before the housing stop (8 of them here; `make reliability`
 runs all 45 and a random sample of the grid, and writes the figures docs/reliability.md quotes)."""
 

@@ -1,4 +1,4 @@
-"""Issue 14 item 3: fuzzing every service, action goal and command topic of every node, through
+"""Fuzzing every service, action goal and command topic of every node, through
 the real running nodes (hypothesis, seeded with `derandomize`, so every run sends the same
 requests).
 

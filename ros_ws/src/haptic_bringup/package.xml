@@ -17,6 +17,8 @@
   <exec_depend>haptic_sim</exec_depend>
   <exec_depend>haptic_glance_controller</exec_depend>
   <exec_depend>ham_agent</exec_depend>
+  <exec_depend>ham_learning</exec_depend>
+  <exec_depend>haptic_dataset</exec_depend>
   <exec_depend>haptic_drivers</exec_depend>
   <exec_depend>haptic_bag</exec_depend>
   <exec_depend>haptic_viz</exec_depend>

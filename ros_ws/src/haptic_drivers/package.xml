@@ -21,7 +21,7 @@
   <exec_depend>haptic_msgs</exec_depend>
   <exec_depend>haptic_common</exec_depend>
   <exec_depend>haptic_description</exec_depend>
-  <exec_depend>ham_agent</exec_depend>
+  <exec_depend>haptic_dataset</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-serial</exec_depend>

@@ -13,13 +13,13 @@ the rules offline; `num_glances` 0 runs the node's default rule). A cancel stops
 current glance.
 
 The `train_ham` action (haptic_msgs/action/TrainHam) trains a model for one glance count with
-`ham_agent.train.train`, the trainer `ham_train` runs, on a thread of its own (identifications
+`ham_learning.trainer.train`, the trainer `ham_train` runs, on a thread of its own (identifications
 go on meanwhile, with the model they had); feedback every FEEDBACK_STEPS steps and at each
 evaluation. The new model is then served for that glance count. A cancel ends the training
 between two steps, its state kept in the checkpoint's `.resume` file (the same goal resumes).
 
 The `refine_ham` action (haptic_msgs/action/RefineHam; simulation) goes on training a model
-on live glances (ham_agent.refine: REINFORCE, the training's loss): the node places a random
+on live glances (ham_learning.refine: REINFORCE, the training's loss): the node places a random
 object with placement jitter (sim/place_object), runs a sampled-policy episode through
 execute_glance, and updates every `batch` episodes within a budget of glances; greedy
 identifications before and after measure it. With validation placements (fixed, scored at the
@@ -52,6 +52,23 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from ham_learning.arithmetic import inference_context, resolve_matmul
+from ham_learning.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from ham_learning.model import HAM, HamConfig
+from ham_learning.paths import default_models_dir, model_name
+from ham_learning.refine import (
+    MAX_JITTER_XY,
+    EpisodeRecord,
+    Placement,
+    RefineCancelled,
+    RefineConfig,
+    RefineSession,
+    greedy_answer,
+    policy_episode,
+)
+from ham_learning.resume import ResumeError, TrainingInterrupted
+from ham_learning.train_config import TrainConfig, load_config
+from ham_learning.trainer import train
 from haptic_common.messages import msg_to_image
 from haptic_common.spinning import (
     ACCEPT_TIMEOUT_S,
@@ -62,30 +79,15 @@ from haptic_common.spinning import (
     spin_with_helper,
 )
 from haptic_common.zones import PHI_LIMIT
+from haptic_dataset.dataset import DatasetError, load_dataset
+from haptic_dataset.lookup import normalise_pressure
+from haptic_dataset.paths import default_dataset_path
 from haptic_msgs.action import ExecuteGlance, IdentifyObject, RefineHam, TrainHam
 from haptic_msgs.msg import ObjectBelief
 from haptic_msgs.srv import PlaceObject
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
-
-from .arithmetic import inference_context, resolve_matmul
-from .checkpoint import CheckpointError, load_checkpoint, save_checkpoint
-from .dataset import DatasetError, load_dataset
-from .lookup import normalise_pressure
-from .model import HAM, HamConfig
-from .paths import default_dataset_path, default_models_dir, model_name
-from .refine import (
-    MAX_JITTER_XY,
-    EpisodeRecord,
-    Placement,
-    RefineCancelled,
-    RefineConfig,
-    RefineSession,
-    greedy_answer,
-    policy_episode,
-)
-from .train import ResumeError, TrainConfig, TrainingInterrupted, load_config, train
 
 R = ExecuteGlance.Result
 FEEDBACK_TIMEOUT = 1.0  # s wall without execute_glance feedback during a goal: server lost

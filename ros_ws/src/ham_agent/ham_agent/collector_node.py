@@ -24,12 +24,11 @@ import rclpy
 from haptic_common.messages import msg_to_image, to_seconds
 from haptic_common.operator import Operator
 from haptic_common.spinning import ActionRejected, call, run_action
+from haptic_dataset.dataset import DatasetError, DatasetSpec, Row, part_path, save_row
 from haptic_msgs.action import ExecuteGlance
 from haptic_msgs.srv import GetDriverInfo, GetSimInfo, PlaceObject
 from rclpy.action import ActionClient
 from rclpy.node import Node
-
-from .dataset import DatasetError, DatasetSpec, Row, part_path, save_row
 
 R = ExecuteGlance.Result
 RETRIES = 2  # per glance, for outcomes that say nothing about the object (ERROR, BUSY)

@@ -34,7 +34,7 @@ from haptic_common.ray_cluster import connect as connect
 from .robot_stack import RobotStack
 
 # Ray CPUs a stack reserves: one a stack, so `ray start --num-cpus` is the stacks a node runs
-# (a stack alone used 1.6-1.8 of 2 cores: README, "Throughput"; docs/cluster.md)
+# (a stack alone used 1.6-1.8 of 2 cores: docs/results.md, "Recording throughput"; docs/cluster.md)
 STACK_CPUS = 1.0
 READY_S = 120.0  # s for a stack to come up (graph start + discovery) before it is given up
 POLL_S = 0.2  # s between looks at the calls in flight

@@ -31,17 +31,15 @@ from __future__ import annotations
 
 import argparse
 import datetime as dt
-import hashlib
 import json
 import os
 import re
 import socket
-import subprocess
 import sys
 import time
 from pathlib import Path
 
-from ham_agent.dataset import (
+from haptic_dataset.dataset import (
     DatasetError,
     DatasetSpec,
     assemble,
@@ -50,43 +48,8 @@ from ham_agent.dataset import (
     part_path,
 )
 
+from .provenance import provenance, provenance_diff
 from .workers import StackWorker, run_stacks
-
-VERSION = "ham_agent collect_dataset 1"
-SOURCES = {  # files whose content defines the data (hashed into the metadata)
-    "haptic_description": ["description/lwr4_myrmex.xml", "config/robot.yaml"],
-    "haptic_common": ["config/zones.yaml"],
-    "haptic_sim": ["config/world.yaml", "config/sim.yaml"],
-    "haptic_glance_controller": ["config/cartesian_impedance_controller.yaml",
-                                 "config/glance_controller.yaml"],
-    "haptic_bringup": ["graphs/glance.yaml"],
-}
-
-
-def _sha(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
-
-
-def provenance() -> dict:
-    """Versions and content hashes of everything that shapes the recorded data."""
-    import mujoco
-    import numpy as np
-
-    from .graph_spec import share_dir
-
-    files = {}
-    for pkg, rels in SOURCES.items():
-        for rel in rels:
-            p = share_dir(pkg) / rel
-            files[f"{pkg}/{rel}"] = _sha(p) if p.is_file() else "missing"
-    try:
-        commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
-                                cwd=Path(__file__).resolve().parent, timeout=5).stdout.strip()
-    except (OSError, subprocess.TimeoutExpired):
-        commit = ""
-    return {"collector": VERSION, "git_commit": commit or "unknown",
-            "mujoco": mujoco.__version__, "numpy": np.__version__, "python": sys.version.split()[0],
-            "source_sha256": files}
 
 
 class Worker(StackWorker):
@@ -253,19 +216,6 @@ def _write_json(path: Path, obj: dict) -> None:
     os.replace(tmp, path)
 
 
-def provenance_diff(a: dict, b: dict) -> list[str]:
-    """'key: A != B' for every provenance entry that differs (source files by their path)."""
-    out = []
-    for key in sorted(set(a) | set(b)):
-        va, vb = a.get(key), b.get(key)
-        if isinstance(va, dict) and isinstance(vb, dict):
-            out += [f"{f}: {va.get(f)} != {vb.get(f)}" for f in sorted(set(va) | set(vb))
-                    if va.get(f) != vb.get(f)]
-        elif va != vb:
-            out.append(f"{key}: {va} != {vb}")
-    return out
-
-
 def _sim_info(parts: Path) -> dict:
     path = parts / "sim_info.json"
     return json.loads(path.read_text()) if path.is_file() else {}
@@ -402,7 +352,7 @@ def _run_ray(todo, n_phi: int, args, workers: int, parts: Path) -> int:
 def _record_on(stacks, todo, n_phi: int, spec: DatasetSpec, args, parts: Path) -> int:
     """collect_dataset --ray's rows on `stacks` (started): checked, recorded, stopped."""
     import ray
-    from ham_agent.dataset import save_row
+    from haptic_dataset.dataset import save_row
 
     from . import cluster
 

@@ -38,7 +38,6 @@ from dataclasses import asdict
 from pathlib import Path
 
 import yaml
-from ham_agent.checkpoint import CheckpointError
 from ham_agent.online_eval import (
     Answer,
     EvalError,
@@ -49,6 +48,7 @@ from ham_agent.online_eval import (
     table,
     write_outputs,
 )
+from ham_learning.checkpoint import CheckpointError
 
 from .workers import StackWorker, run_stacks
 
@@ -86,8 +86,8 @@ def parse_noise(text: str) -> dict[str, float]:
 def model_objects(models: Path | None, glances: list[int]) -> tuple[str, ...]:
     """The classes the models answer with (each glance count's checkpoint must exist and
     agree): the objects presented."""
-    from ham_agent.checkpoint import load_checkpoint
-    from ham_agent.paths import default_models_dir, model_name
+    from ham_learning.checkpoint import load_checkpoint
+    from ham_learning.paths import default_models_dir, model_name
 
     names: tuple[str, ...] | None = None
     for g in glances:

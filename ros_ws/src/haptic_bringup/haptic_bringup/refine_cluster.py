@@ -3,7 +3,7 @@
     refine_cluster --ray auto --workers 4 --zone zone_2 --glances 1 --budget 2000 \\
                    --jitter 0.01,5 [--eval 10] [--validate 15] [--out DIR]
 
-The refinement `refine_ham` runs in the agent (ham_agent.refine.RefineSession: placements with
+The refinement `refine_ham` runs in the agent (ham_learning.refine.RefineSession: placements with
 jitter, REINFORCE every `--batch` episodes, validation snapshots, the best one kept), with each
 update's episodes and every evaluation's identifications spread over `--workers` robot stacks
 (sim + controllers, Ray actors: haptic_bringup.cluster) instead of glanced one by one on the
@@ -31,7 +31,7 @@ from ham_agent.refine_cli import add_session_arguments
 
 
 class ClusterRunner:
-    """ham_agent.refine.EpisodeRunner over robot-stack actors."""
+    """ham_learning.refine.EpisodeRunner over robot-stack actors."""
 
     def __init__(self, stacks: list, zone: str, names: list[str], matmul: str) -> None:
         self.stacks, self.zone, self.names, self.matmul = stacks, zone, names, matmul
@@ -98,10 +98,10 @@ def main(argv: list[str] | None = None) -> int:
                  "validate_every"):
         if getattr(args, name) < 0:
             parser.error(f"--{name.replace('_', '-')} must be >= 0")
-    from ham_agent.arithmetic import resolve_matmul
-    from ham_agent.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
-    from ham_agent.paths import default_models_dir, model_name
-    from ham_agent.refine import RefineConfig, RefineSession
+    from ham_learning.arithmetic import resolve_matmul
+    from ham_learning.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+    from ham_learning.paths import default_models_dir, model_name
+    from ham_learning.refine import RefineConfig, RefineSession
     from haptic_common.zones import ZoneConfig
     from tqdm import tqdm
 

@@ -112,7 +112,7 @@ class RobotStack:
     def provenance(self) -> dict[str, Any]:
         """The code, configuration and versions this machine records with (collect_dataset's
         provenance): a driver refuses stacks whose machine differs from its own."""
-        from .collect import provenance
+        from .provenance import provenance
 
         return provenance()
 
@@ -141,7 +141,7 @@ class RobotStack:
 
     def place(self, obj: str, zone: str, dx: float = 0.0, dy: float = 0.0,
               dyaw: float = 0.0) -> None:
-        from ham_agent.refine import Placement
+        from ham_learning.refine import Placement
 
         def place() -> None:
             self._placed(obj, zone, Placement(-1, dx, dy, dyaw))
@@ -166,8 +166,8 @@ class RobotStack:
 
     def record_row(self, spec: dict[str, Any], obj: int, ix: int):
         """One row of the dataset grid `spec` (DatasetSpec fields), as dataset_collector
-        records it: a ham_agent.dataset.Row."""
-        from ham_agent.dataset import DatasetSpec
+        records it: a haptic_dataset.dataset.Row."""
+        from haptic_dataset.dataset import DatasetSpec
 
         s = DatasetSpec(**spec)
 
@@ -203,7 +203,7 @@ class RobotStack:
         """The learner's model at `version` (built once per version: an update's episodes
         share it)."""
         if getattr(self, "_model_version", None) != version:
-            from ham_agent.model import HAM, HamConfig
+            from ham_learning.model import HAM, HamConfig
 
             model = HAM(HamConfig(**model_cfg))
             model.load_state_dict(state)
@@ -237,9 +237,9 @@ class RobotStack:
 
     def refine_episode(self, model_cfg: dict[str, Any], state: dict[str, Any], version: int,
                        zone: str, names: list[str], job: Any, matmul: str = "float32"):
-        """One sampled-policy episode of a refinement (ham_agent.refine.EpisodeJob): the
+        """One sampled-policy episode of a refinement (ham_learning.refine.EpisodeJob): the
         object placed, the glances where the policy sends them; an EpisodeRecord."""
-        from ham_agent.refine import policy_episode
+        from ham_learning.refine import policy_episode
 
         def run():
             self._placed(names[job.placement.obj], zone, job.placement)
@@ -252,7 +252,7 @@ class RobotStack:
                       zone: str, names: list[str], placement: Any, glances: int,
                       matmul: str = "float32") -> int:
         """A greedy identification of the placed object (a refinement's evaluation)."""
-        from ham_agent.refine import greedy_answer
+        from ham_learning.refine import greedy_answer
 
         def run() -> int:
             self._placed(names[placement.obj], zone, placement)

@@ -1,7 +1,7 @@
 # mock_driver parameters (haptic_drivers/mock_driver_node.py DEFAULTS; a test keeps them equal).
 mock_driver:
   ros__parameters:
-    dataset_file: ""            # empty: the installed ham_agent/data/haptic_glances.h5
+    dataset_file: ""            # empty: the installed haptic_dataset/data/haptic_glances.h5
     zones_file: ""              # empty: the installed haptic_common/config/zones.yaml
     lockstep: true              # true: one cycle per command (as fast as the controllers go)
     state_rate: 125.0           # [Hz driver time] one cycle = the robot's 8 ms (robot.yaml)

@@ -17,10 +17,10 @@ from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
-from ham_agent.dataset import load_dataset
-from ham_agent.paths import default_dataset_path
 from haptic_common.messages import pose_to_msg
 from haptic_common.zones import ZoneConfig
+from haptic_dataset.dataset import load_dataset
+from haptic_dataset.paths import default_dataset_path
 from haptic_description.command_guard import CommandGuard
 from haptic_description.kinematics import Kinematics
 from haptic_description.robot import default_robot

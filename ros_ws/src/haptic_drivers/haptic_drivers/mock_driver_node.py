@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import sys
 
-from ham_agent.dataset import DatasetError
+from haptic_dataset.dataset import DatasetError
 
 from .arm_driver_node import run_driver
 from .mock_backend import MockBackend

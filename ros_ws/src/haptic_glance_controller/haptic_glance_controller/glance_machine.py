@@ -33,7 +33,7 @@ slow (2.5 cm/s) wherever the pad (tilted: its lowest housing corner) can meet an
 cm/s above it, braking at 1.5 m/s^2 (10 ms, 7.5 mm) before the slow zone: no object can be met
 there, and the descent dominates a glance's time, which the dataset's 6724 glances pay for.
 
-Why the housing stop (issue 14: peak force <= 1.2 max_force): read at 1 kHz, the rigid housing
+Why the housing stop (peak force <= 1.2 max_force): read at 1 kHz, the rigid housing
 rim's first millisecond of contact gives ~6 N per cm/s of approach speed (19 N at 3 cm/s, 16 N at
 2.5 cm/s), and a rim that slides down a slope or rests on the table at 3-6 N, under max_force,
 went on until it caught an edge (up to 38 N). The pad alone reaches the tactile threshold at

@@ -20,7 +20,7 @@ ENV_ID = "HapticGlance-v0"
 def make_env(backend: str = "cached", **kwargs: Any) -> gym.Env:
     """`cached` (the shipped dataset) or `live` (glances through the running graph)."""
     if backend == "cached":
-        from .cached import HapticGlanceEnv
+        from ham_learning.envs.cached import HapticGlanceEnv
 
         return HapticGlanceEnv(**kwargs)
     if backend == "live":
@@ -31,7 +31,7 @@ def make_env(backend: str = "cached", **kwargs: Any) -> gym.Env:
 
 
 def make_vector_env(num_envs: int = 1, **kwargs: Any) -> gym.vector.VectorEnv:
-    from .cached import HapticGlanceVectorEnv
+    from ham_learning.envs.cached import HapticGlanceVectorEnv
 
     kwargs.pop("backend", None)
     return HapticGlanceVectorEnv(num_envs=num_envs, **kwargs)

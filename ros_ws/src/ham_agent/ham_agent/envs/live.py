@@ -28,6 +28,15 @@ from typing import Any, ClassVar
 import ap_gym
 import numpy as np
 import rclpy
+from ham_learning.envs.spaces import (
+    ACTION_REGULARISATION,
+    NO_GLANCE,
+    TAXELS,
+    check_pose,
+    observation_space,
+    pose_space,
+    time_step,
+)
 from haptic_common.messages import msg_to_image
 from haptic_common.operator import Operator
 from haptic_common.spinning import (
@@ -38,22 +47,12 @@ from haptic_common.spinning import (
     wait_future,
 )
 from haptic_common.zones import PHI_LIMIT
+from haptic_dataset.paths import default_dataset_path
 from haptic_msgs.action import ExecuteGlance
 from haptic_msgs.srv import PlaceObject
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
-
-from ..paths import default_dataset_path
-from .spaces import (
-    ACTION_REGULARISATION,
-    NO_GLANCE,
-    TAXELS,
-    check_pose,
-    observation_space,
-    pose_space,
-    time_step,
-)
 
 R = ExecuteGlance.Result
 ACTION = "execute_glance"

@@ -18,7 +18,7 @@ locations, P orientations, entries indexed [object, ix, iphi] in the paper's rec
 
 Failed glances (HIGH_FORCE, DEVIATION, NO_CONTACT, TIMEOUT, STALLED, ERROR) are stored with their
 outcome and an all-zero pressure image: what the tactile array reported (nothing over the
-threshold). The learner sees exactly that, the pose plus an empty image (see ham_agent.lookup).
+threshold). The learner sees exactly that, the pose plus an empty image (see haptic_dataset.lookup).
 
 Recording writes one part file per (object, x) row of P glances, each written to a temporary
 file and renamed into place, so a killed collector leaves only whole rows; the final file is
@@ -81,7 +81,7 @@ class DatasetSpec:
 
     @classmethod
     def load(cls, path: str | os.PathLike | None = None) -> DatasetSpec:
-        """The spec in a YAML file (default: the installed ham_agent/config/dataset.yaml)."""
+        """The spec in a YAML file (default: the installed haptic_dataset/config/dataset.yaml)."""
         path = Path(path) if path else default_config_path()
         try:
             cfg = yaml.safe_load(path.read_text())
@@ -126,9 +126,9 @@ class DatasetSpec:
 
 
 def default_config_path() -> Path:
-    from .paths import share_path
+    from .paths import default_spec_path
 
-    return share_path("config", "dataset.yaml")
+    return default_spec_path()
 
 
 # --------------------------------------------------------------------------- part files

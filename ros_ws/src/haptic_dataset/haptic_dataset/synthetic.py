@@ -52,6 +52,6 @@ def make_synthetic(out: Path, spec: DatasetSpec | None = None, seed: int = 0) ->
         for obj, ix in spec.rows():
             save_row(Path(tmp), spec, synthetic_row(spec, obj, ix, rng))
         assemble(Path(tmp), spec, out, {"created": "synthetic", "collector": "synthetic",
-                                         "source": "ham_agent.synthetic"})
+                                         "source": "haptic_dataset.synthetic"})
     load_dataset(out, expect=spec)
     return Path(out)

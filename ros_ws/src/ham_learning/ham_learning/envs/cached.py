@@ -15,10 +15,10 @@ import ap_gym
 import gymnasium as gym
 import numpy as np
 import torch
+from haptic_dataset.dataset import GlanceDataset, load_dataset
+from haptic_dataset.lookup import GlanceTable
+from haptic_dataset.paths import default_dataset_path
 
-from ..dataset import GlanceDataset, load_dataset
-from ..lookup import GlanceTable
-from ..paths import default_dataset_path
 from .spaces import (
     ACTION_REGULARISATION,
     NO_GLANCE,

@@ -6,7 +6,7 @@ bfloat16 than in float32 (benchmarks/train_speed.py). `auto` therefore asks torc
 process, what the CPU can do and never times anything: the choice is a property of the
 hardware, not of how busy the machine was at start-up. The weights, LSTM state, gradients
 and optimizer stay float32 in both dtypes, so the choice changes a trained model only by
-rounding noise and is not part of its fingerprint (ham_agent.train.fingerprint).
+rounding noise and is not part of its fingerprint (ham_learning.resume.fingerprint).
 """
 
 from __future__ import annotations

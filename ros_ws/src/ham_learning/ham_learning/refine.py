@@ -29,9 +29,9 @@ from typing import Protocol
 import numpy as np
 import torch
 from haptic_common.zones import PHI_LIMIT
+from haptic_dataset.lookup import normalise_pressure
 
 from .arithmetic import inference_context
-from .lookup import normalise_pressure
 from .model import HAM, Episode, Losses, ham_loss
 
 MAX_JITTER_XY = 0.05  # m: placement jitter beyond this could leave the zone
@@ -45,8 +45,8 @@ class RefineConfig:
     # Adam. In 800 live glances (plain loop, zone_2, +-1 cm +-5 deg, the 1-glance model)
     # 1e-4 moved nothing, 1e-3 gave 90 -> 96.5-97.7 % in three runs; through the graph, three
     # runs gave 88.4 -> 90.3, 96.9 and 98.1 %, and 2000 glances 98.8 and 88.8 % (seeds 0 and
-    # 5, the last snapshot served; README, "Online refinement": a run's snapshots swing, hence
-    # BestSnapshot)
+    # 5, the last snapshot served; docs/results.md, "Online refinement": a run's snapshots
+    # swing, hence BestSnapshot)
     learning_rate: float = 1e-3
     reinforce_weight: float = 1.0
     baseline_weight: float = 1.0

@@ -144,7 +144,7 @@ class HAM(nn.Module):
         return z, z.clone()
 
     def classify(self, h: torch.Tensor) -> torch.Tensor:
-        # float32 log-probabilities also under a bfloat16 autocast (ham_agent.arithmetic)
+        # float32 log-probabilities also under a bfloat16 autocast (ham_learning.arithmetic)
         return F.log_softmax(self.classifier(h).float(), dim=-1)
 
     def sample_pose(self, mean: torch.Tensor, std: torch.Tensor,

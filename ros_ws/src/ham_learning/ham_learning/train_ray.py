@@ -16,7 +16,7 @@ finished (same fingerprint) or resumes it. Nothing is left on the workers but th
 temporary directory (ham_train_ray_<node id>_*) of a task whose process was killed.
 
 `training.matmul: auto` is resolved by each worker process on its own CPU
-(ham_agent.arithmetic), as each local process resolves it. A task whose worker or node dies
+(ham_learning.arithmetic), as each local process resolves it. A task whose worker or node dies
 is run again (TASK_RETRIES) from the same inputs (seed, resume state): on a CPU of the same
 kind it gives the same weights.
 
@@ -40,24 +40,22 @@ from pathlib import Path
 from typing import Any
 
 from haptic_common.ray_cluster import ClusterError, connect
+from haptic_dataset.dataset import GlanceDataset
 
 from .checkpoint import atomic_write_bytes
-from .dataset import GlanceDataset
 from .model import HamConfig
 from .paths import metrics_path
-from .train import (
-    TrainConfig,
+from .resume import (
     TrainingInterrupted,
-    _differences,
-    _line,
     comparable,
     dataset_digest,
+    differences,
     fingerprint,
     load_resume,
     resume_path,
-    sigint_flag,
-    train,
 )
+from .train_config import TrainConfig
+from .trainer import sigint_flag, summary_line, train
 
 TASK_RETRIES = 3  # runs again of a task whose worker process or node died (not its errors)
 POLL_S = 0.2  # s between looks at the tasks in flight
@@ -170,7 +168,7 @@ def train_on_ray(address: str, ds: GlanceDataset, model_cfg: HamConfig,
                  tcs: Sequence[TrainConfig], target: Callable[[TrainConfig], Path],
                  restart: bool, progress: bool, stopped: list[str], errors: list[str]) -> None:
     """Train `tcs` as Ray tasks on the cluster at `address`; each finished model's files are
-    written at `target(tc)` as it comes back, its `_line` printed. Lines of interrupted and
+    written at `target(tc)` as it comes back, its `summary_line` printed. Lines of interrupted and
     not started models go to `stopped`, of failed ones to `errors`; ClusterError if the
     cluster cannot be joined or has no node big enough."""
     import ray
@@ -276,10 +274,10 @@ def _take(ref: Any, tc: TrainConfig, out: Path, fp: dict[str, Any], bar: Any,
     got = comparable(m.get("fingerprint"))
     if got != want:  # e.g. another torch version on that node: a local run would retrain it
         errors.append(f"ham_train: error: {out.name}: trained on {res['node']} with other "
-                      f"inputs than here ({'; '.join(_differences(got, want))}); not written")
+                      f"inputs than here ({'; '.join(differences(got, want))}); not written")
         return
     atomic_write_bytes(metrics_path(out), res["metrics"].encode())  # as train() writes them
     atomic_write_bytes(out, res["checkpoint"])
     resume_path(out).unlink(missing_ok=True)
-    bar.write(f"{_line(out, m)} on {res['node']}")
+    bar.write(f"{summary_line(out, m)} on {res['node']}")
     bar.update(1)

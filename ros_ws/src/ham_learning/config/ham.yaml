@@ -43,11 +43,11 @@ training:
   # dtype of the big matmuls (glimpse fc_2, LSTM gates): auto | float32 | bfloat16. auto:
   # bfloat16 where the CPU has native bf16 matrix units (AMX), float32 elsewhere (on AVX2 the
   # bf16 step is ~6x slower), decided per process from torch's CPU report
-  # (ham_agent.arithmetic). Weights, LSTM state, gradients and Adam stay float32; the final
+  # (ham_learning.arithmetic). Weights, LSTM state, gradients and Adam stay float32; the final
   # evaluation is float32; not part of a model's fingerprint.
   matmul: auto
   seed: 0
-  # Placement augmentation (ham_agent.augment): a lab places objects by hand, a few mm and
+  # Placement augmentation (ham_learning.augment): a lab places objects by hand, a few mm and
   # degrees off. Each episode's object lies off-centre along the zone's x axis by
   # U(-jitter_x, jitter_x) (x units: 0.1 = 1 cm) and is turned by U(-jitter_yaw_deg,
   # jitter_yaw_deg). Measured in the plain loop on zone_2, +-1 cm +-5 deg placements, 64
@@ -63,6 +63,6 @@ per_model:
   # Seed 0's 8-glance model named a house shifted ~1 cm along the zone's x a half-cylinder
   # (zone_2, +-1 cm +-5 deg, 80 houses per placement set in the plain loop: 77/80 and 76/80 on
   # two sets, all misses at dx > 8.6 mm); seed 1's named 80/80 on both and every other object
-  # too, and through the graph 320 of 320 where seed 0's named 316 (README, the online table).
+  # too, and through the graph 320 of 320 where seed 0's named 316 (docs/results.md, the online table).
   # The offline table cannot tell them apart (99.9 % both): it has no shifted objects.
   ham_g08: {seed: 1}

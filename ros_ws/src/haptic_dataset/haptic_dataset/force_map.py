@@ -1,5 +1,5 @@
 """`dataset_forces`: the peak contact force of every glance in a dataset, as a picture and
-figures (issue 14: the peak must stay <= 1.2 x the 15 N force stop on every grid pose).
+figures (the peak must stay <= 1.2 x the 15 N force stop on every grid pose).
 
     dataset_forces [--dataset FILE] [--out docs/dataset_forces.png] [--stop 15] [--bound 1.2]
 

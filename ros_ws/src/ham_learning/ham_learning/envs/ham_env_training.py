@@ -22,10 +22,11 @@ from typing import Literal
 
 import numpy as np
 import torch
+from haptic_dataset.lookup import normalise_pressure
 
-from ..lookup import normalise_pressure
 from ..model import HamConfig
-from ..train import TrainConfig, Trainer
+from ..train_config import TrainConfig
+from ..trainer import Trainer
 from .cached import HapticGlanceVectorEnv
 
 LabelSource = Literal["trainer", "env"]

@@ -21,11 +21,12 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from haptic_dataset.dataset import DatasetError, load_dataset
+from haptic_dataset.lookup import PHI_SCALE, GlanceTable
+from haptic_dataset.paths import default_dataset_path
 
 from .checkpoint import CheckpointError, load_checkpoint
-from .dataset import DatasetError, load_dataset
-from .lookup import PHI_SCALE, GlanceTable
-from .paths import default_dataset_path, default_models_dir, metrics_path, model_name
+from .paths import default_models_dir, metrics_path, model_name
 from .rollouts import evaluate_policy, evaluation_beliefs, stop_when_sure
 
 GLANCES = range(1, 11)

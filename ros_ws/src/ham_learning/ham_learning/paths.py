@@ -1,28 +1,24 @@
-"""Where the shipped data live: the package's share directory (installed), else the source."""
+"""Where the shipped models and the training config live: the installed share directory, else
+the source."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-DATASET_FILE = "haptic_glances.h5"
+from haptic_common.paths import share_dir
 
 
 def share_path(*parts: str) -> Path:
-    try:
-        from ament_index_python.packages import get_package_share_directory
-
-        root = Path(get_package_share_directory("ham_agent"))
-    except (ImportError, LookupError):
-        root = Path(__file__).resolve().parents[1]
-    return root.joinpath(*parts)
-
-
-def default_dataset_path() -> Path:
-    return share_path("data", DATASET_FILE)
+    return share_dir("ham_learning", __file__).joinpath(*parts)
 
 
 def default_models_dir() -> Path:
     return share_path("models")
+
+
+def default_train_config_path() -> Path:
+    """The training hyper-parameters: config/ham.yaml."""
+    return share_path("config", "ham.yaml")
 
 
 def model_name(glances: int, random_policy: bool) -> str:

@@ -34,7 +34,7 @@ import torch
 import torch.nn.functional as F
 
 TAXELS = 256
-# The Myrmex as simulated (world.yaml tactile; ham_agent reads no simulator config, so
+# The Myrmex as simulated (world.yaml tactile; ham_learning reads no simulator config, so
 # tests/agent/test_augment.py keeps these equal to it)
 ROWS = COLS = 16
 PITCH = 0.005  # m: taxel pitch (world.yaml tactile.pitch)

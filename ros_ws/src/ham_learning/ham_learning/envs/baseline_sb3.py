@@ -1,6 +1,6 @@
 """A second learner on `HapticGlance-v0`: PPO from a maintained library on the cached env.
 
-    python -m ham_agent.envs.baseline_sb3 --glances 3 --timesteps 300000 --seed 0
+    python -m ham_learning.envs.baseline_sb3 --glances 3 --timesteps 300000 --seed 0
 
 Two learners (`--learner`): `stack`, stable-baselines3 PPO ("MultiInputPolicy") on
 `StackGlances`, an observation holding all of the episode's glances so far (a feed-forward
@@ -242,7 +242,7 @@ def table(m: dict[str, Any], ref: dict[str, Any]) -> str:
 def main(argv: list[str] | None = None) -> int:
     from ..paths import default_models_dir
 
-    ap = argparse.ArgumentParser(prog="python -m ham_agent.envs.baseline_sb3",
+    ap = argparse.ArgumentParser(prog="python -m ham_learning.envs.baseline_sb3",
                                  description=__doc__.split("\n")[0])
     ap.add_argument("--glances", type=int, default=10)
     ap.add_argument("--timesteps", type=int, default=300_000)

@@ -7,8 +7,8 @@ from __future__ import annotations
 from typing import Any
 
 import torch
+from haptic_dataset.lookup import GlanceTable
 
-from .lookup import GlanceTable
 from .model import HAM
 
 EVAL_CHUNK = 640  # episodes per evaluation rollout (measured fastest: 640 of 320..6400)

@@ -1,0 +1,1 @@
+"""The Haptic Attention Model and its learning, without ROS."""

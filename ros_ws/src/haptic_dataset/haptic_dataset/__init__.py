@@ -1,0 +1,1 @@
+"""The haptic-glance dataset: format, loader, lookup, plots."""

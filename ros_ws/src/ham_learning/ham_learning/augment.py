@@ -35,7 +35,7 @@ import torch.nn.functional as F
 
 TAXELS = 256
 # The Myrmex as simulated (world.yaml tactile; ham_learning reads no simulator config, so
-# tests/agent/test_augment.py keeps these equal to it)
+# tests/ham_learning/test_augment.py keeps these equal to it)
 ROWS = COLS = 16
 PITCH = 0.005  # m: taxel pitch (world.yaml tactile.pitch)
 FULL_SCALE_DEPTH = 0.002  # m: depth read as pressure 1.0 (world.yaml tactile.full_scale_depth)

@@ -11,7 +11,7 @@ agent's own. The learner is this process; each stack gets the current weights, p
 object, glances where the policy sends it and returns the images; the learner replays every
 episode with gradients. The draws are made up front in a one-by-one run's order, so for the
 same seed the algorithm gives the same result for any number of stacks (1 included) on the
-same glances (tests/agent/test_refine_session.py); the simulator itself repeats glances only
+same glances (tests/ham_learning/test_refine_session.py); the simulator itself repeats glances only
 to within its run-to-run spread (docs/cluster.md).
 
 Writes OUT/ham_gNN.pt (the served snapshot, with the agent's `refined` metadata); a ham_agent

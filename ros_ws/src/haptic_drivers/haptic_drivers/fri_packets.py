@@ -5,8 +5,9 @@ Re-implemented from the public layout (Stanford FRI library `FRICommunication.h`
 same sizes, ids and masks as KUKA's `friComm.h`): little-endian, no padding, every float IEEE
 single precision, uint16 sequence counters that wrap. The KRC sends one 916-byte measurement
 packet (datagramId 0x2006) per period; the remote answers each with one 376-byte command packet
-(0x1005) whose reflSeqCount is the measurement's sendSeqCount. `tests/haptic_drivers/test_fri_packets.py`
-checks every field's offset against a table written from the header, not from this module.
+(0x1005) whose reflSeqCount is the measurement's sendSeqCount.
+`tests/haptic_drivers/test_fri_packets.py` checks every field's offset against a table
+written from the header, not from this module.
 
 A datagram of the wrong size or id raises FriPacketError (a ValueError): never half-read.
 """

@@ -96,9 +96,9 @@ DEFAULTS: dict[str, Any] = {
     # robot's home posture, inside the task's null space (the tool does not move). Without it
     # every motion starts from the measured joints and the swivel drifts with each collision:
     # the first 41x41x4 re-record ran joint 2 into its limit after ~400 glances. 1.0 holds it
-    # (tests/haptic_glance_controller). It sets the arm's posture, so its compliance at the pad: a dataset
-    # recorded with one value and run live with another is misread (a 2-glance identification
-    # of the cuboid said "house" with 1.0 on a dataset recorded with 0)
+    # (tests/haptic_glance_controller). It sets the arm's posture, so its compliance at the pad:
+    # a dataset recorded with one value and run live with another is misread (a 2-glance
+    # identification of the cuboid said "house" with 1.0 on a dataset recorded with 0)
     "posture_gain": 1.0,
     # IK: damped least squares (lambda), iterations per cycle, tolerances (m, rad)
     "ik_damping": 0.05,

@@ -134,7 +134,7 @@ def test_benchmarks_import_no_test_module() -> None:
 
 # Modules that are no node (*_node.py) and no command line (*_cli.py) but talk to a graph.
 ROS_MODULES = {
-    "haptic_common": {"qos", "spinning", "operator"},  # the helpers every node shell uses
+    "haptic_common": {"qos", "spinning", "operator", "glance_client", "cli"},  # node helpers
     "haptic_sim": {"sim_backend"},  # the sim node's backend publishes the sim clock
     "haptic_bringup": {"conformance_checks", "graph_harness", "graph_monitor", "robot_stack",
                        "wait_for_driver"},  # launch-time tools that watch a running graph

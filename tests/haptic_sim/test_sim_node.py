@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import yaml
 from geometry_msgs.msg import WrenchStamped
+from haptic_bringup.graph_harness import RosGraph
 from haptic_bringup.graph_spec import share_dir
 from haptic_common.messages import msg_to_image, to_seconds
 from haptic_common.zones import zone_sensor_pose
@@ -56,13 +57,28 @@ class SimPeer:
         self.reset_client = ros_graph.client(ResetSim, "sim/reset")
         ros_graph.spin_until(lambda: len(self.latest) == 3 and self.cmd.get_subscription_count(),
                              20, "sim topics")
-        # Hold the measured pose until the sim has taken a command: the first messages after
-        # discovery can be lost, and a ramp missing its start would be a rejected jump.
+        self.hold()
+
+    def hold(self) -> None:
+        """Hold the measured pose until the sim has taken a command: the first messages after
+        discovery can be lost, and a ramp missing its start would be a rejected jump."""
         hold = JointImpedanceCommand(name=CONFIG.joint_names(), position=self.q().tolist())
         end = time.monotonic() + 0.5
         while time.monotonic() < end:
             self.cmd.publish(hold)
-            ros_graph.executor.spin_once(timeout_sec=0.01)
+            self.g.executor.spin_once(timeout_sec=0.01)
+
+    def fresh(self) -> SimPeer:
+        """As just started: home, at rest, no objects, the clock from 0 (sim/reset), nothing
+        streamed; for the next test of a module that shares one sim."""
+        self.last_cmd = None
+        self.wait_sim(0.1)  # let the commands in flight drain
+        before = self.now()
+        assert self.g.call(self.reset_client, ResetSim.Request(clear_objects=True)).success
+        self.g.spin_until(lambda: self.now() < before, 20, "the reset's clock")
+        self.clocks.clear()
+        self.hold()
+        return self
 
     def now(self) -> float:
         return to_seconds(self.latest["joint_states"].header.stamp)
@@ -114,9 +130,19 @@ class SimPeer:
         return msg_to_image(self.latest["tactile/image"])
 
 
+@pytest.fixture(scope="module")
+def shared_sim(tmp_path_factory) -> SimPeer:
+    """One sim_node for the tests that only need a running one (each starts from sim/reset)."""
+    graph = RosGraph(tmp_path_factory.mktemp("sim_node") / "logs")
+    try:
+        yield SimPeer(graph)
+    finally:
+        graph.close()
+
+
 @pytest.fixture
-def sim(ros_graph) -> SimPeer:
-    return SimPeer(ros_graph)
+def sim(shared_sim: SimPeer) -> SimPeer:
+    return shared_sim.fresh()
 
 
 def test_free_space_wrench_is_the_tool_weight_and_clock_advances(sim):
@@ -151,8 +177,7 @@ def test_holds_a_commanded_pose_within_1mm(sim):
         ("half_cylinder", 0.0, 0.0, 0.002, "band"),
     ],
 )
-def test_pressing_objects_gives_the_expected_images(ros_graph, obj, x, phi, depth, check):
-    sim = SimPeer(ros_graph)
+def test_pressing_objects_gives_the_expected_images(sim, obj, x, phi, depth, check):
     assert sim.place(obj, "zone_1").success
     # pad face centre `depth` below the top (for the line: x = 0.5 is the cuboid's edge, 5 cm)
     img = sim.press("zone_1", x, phi, CONFIG.objects[obj].height - depth)

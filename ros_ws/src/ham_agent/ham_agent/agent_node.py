@@ -31,15 +31,9 @@ Threads: the execute_glance action client lives on a helper node (with the proce
 spun by its own executor, so the action's execute callback can wait for glances without
 starving anything (see haptic_common.spinning).
 
-A lost glance controller: the glance server sends feedback at 10 Hz wall while a goal runs
-(also while it waits for its inputs), so a running glance without feedback for
-FEEDBACK_TIMEOUT (FIRST_FEEDBACK_TIMEOUT before its first) means the server is gone or stopped:
-the identification ends at once, aborted, naming it (the goal is cancelled, in case the server
-comes back). If this process itself stalled (stopped, starved: its wait loop ran late by more
-than FEEDBACK_TIMEOUT), it is not the server's silence: for STALL_GRACE_S it waits that long
-(DDS re-sends what a stopped reader missed only at its next heartbeat, seconds later). Every
-wait is bounded: the acceptance (ACCEPT_TIMEOUT_S, asked ACCEPT_TRIES times), the feedback,
-`glance_timeout`.
+Glances go through haptic_common.glance_client (acceptance, liveness by feedback, BUSY
+retried, every wait bounded): a lost glance controller ends the identification at once,
+aborted, naming it.
 """
 
 from __future__ import annotations
@@ -53,15 +47,15 @@ from pathlib import Path
 import numpy as np
 import torch
 from ham_learning.arithmetic import inference_context, resolve_matmul
-from ham_learning.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from ham_learning.checkpoint import CheckpointError, load_checkpoint
 from ham_learning.model import HAM, HamConfig
 from ham_learning.paths import default_models_dir, model_name
 from ham_learning.refine import (
-    MAX_JITTER_XY,
     EpisodeRecord,
     Placement,
     RefineCancelled,
     RefineConfig,
+    RefinedCheckpoint,
     RefineSession,
     greedy_answer,
     policy_episode,
@@ -69,10 +63,9 @@ from ham_learning.refine import (
 from ham_learning.resume import ResumeError, TrainingInterrupted
 from ham_learning.train_config import TrainConfig, load_config
 from ham_learning.trainer import train
+from haptic_common.glance_client import GlanceClient, GlanceError, touched
 from haptic_common.messages import msg_to_image
 from haptic_common.spinning import (
-    ACCEPT_TIMEOUT_S,
-    SafeActionClient,
     build,
     helper_node,
     init,
@@ -90,15 +83,6 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 
 R = ExecuteGlance.Result
-FEEDBACK_TIMEOUT = 1.0  # s wall without execute_glance feedback during a goal: server lost
-# s wall to the first feedback of a goal: a just (re)started server's feedback publisher may
-# still be in discovery with this client (seen: > 1 s on a loaded machine)
-FIRST_FEEDBACK_TIMEOUT = ACCEPT_TIMEOUT_S
-# s wall: after this process stalled, the feedback limit (a result or feedback that arrived
-# meanwhile came a few s late in the fault tests: DDS repairs lost samples at a heartbeat)
-STALL_GRACE_S = 10.0
-ACCEPT_TRIES = 2  # a lost acceptance (DDS discovery) is asked for again once
-POLL_S = 0.05  # s: how often a waiting glance looks at its result, feedback and deadline
 FEEDBACK_STEPS = 25  # train_ham: feedback every this many steps (and at every evaluation)
 CHECKPOINT_UPDATES = 10  # refine_ham without validation: a checkpoint every this many updates
 VALIDATE_UPDATES = 25  # refine_ham: validation every this many updates (a goal's 0)
@@ -108,7 +92,8 @@ PLACE_TIMEOUT_S = 10.0  # s wall for a sim/place_object answer
 
 
 class RefineError(RuntimeError):
-    """A refine_ham goal that cannot run (bad values, no simulator to place objects)."""
+    """A refine_ham goal that cannot run (too many placements, no simulator to place
+    objects); RefineSession checks the rest (ValueError)."""
 
 
 def default_train_dir() -> Path:
@@ -144,10 +129,9 @@ class AgentNode(Node):
         self.gen = torch.Generator().manual_seed(seed)
         self._models: dict[int, tuple[HAM, dict]] = {}
         self._lock = threading.Lock()  # one identification at a time
-        self._stalled_at = -float("inf")  # monotonic time this process last found it stalled
         self.pub = self.create_publisher(ObjectBelief, "ham/belief", 10)
         self.io = helper_node(self, "io")
-        self.glance = SafeActionClient(self.io, ExecuteGlance, "execute_glance")  # io thread
+        self.glance = GlanceClient(self.io)  # spun by the io thread
         self._server = ActionServer(self, IdentifyObject, "identify_object", self._on_identify,
                                     goal_callback=lambda _g: GoalResponse.ACCEPT,
                                     cancel_callback=lambda _h: CancelResponse.ACCEPT,
@@ -182,62 +166,17 @@ class AgentNode(Node):
         return self._models[glances]
 
     def run_glance(self, zone: str, x: float, phi: float) -> ExecuteGlance.Result:
-        if not self.glance.wait_for_server(timeout_sec=5.0):
+        """A glance that touched, or GlanceFailed naming why not."""
+        if not self.glance.wait_for_server(5.0):
             raise GlanceFailed("the execute_glance action is not available: is the glance "
                                "controller up?")
-        deadline = time.monotonic() + self.glance_timeout
-        while True:
-            res = self._glance_goal(ExecuteGlance.Goal(zone=zone, x=x, phi=phi), deadline)
-            if res.outcome != R.BUSY or time.monotonic() > deadline:
-                break
-            time.sleep(0.5)  # another client's glance (or one whose answer was lost) runs
-        if res.outcome in (R.INVALID, R.BUSY, R.ERROR, R.CANCELED):
+        try:
+            res = self.glance.glance(zone, x, phi, self.glance_timeout)
+        except GlanceError as exc:
+            raise GlanceFailed(str(exc)) from None
+        if not touched(res):
             raise GlanceFailed(f"glance x={x:+.2f} phi={phi:+.3f} failed: {res.message}")
         return res
-
-    def _glance_goal(self, goal, deadline: float) -> ExecuteGlance.Result:
-        """One execute_glance goal (the io thread spins the client): its result, or GlanceFailed
-        when it is not accepted, its feedback stops for FEEDBACK_TIMEOUT (the glance controller
-        died or stopped) or `deadline` (monotonic) passes; a running goal is then cancelled."""
-        name = self.glance._action_name
-        last = {"feedback": time.monotonic(), "limit": FIRST_FEEDBACK_TIMEOUT}
-
-        def on_feedback(_msg) -> None:
-            last["feedback"], last["limit"] = time.monotonic(), FEEDBACK_TIMEOUT
-
-        handle = None
-        for _ in range(ACCEPT_TRIES):
-            sent = self.glance.send_goal_async(goal, feedback_callback=on_feedback)
-            if _wait(sent, min(ACCEPT_TIMEOUT_S, max(0.0, deadline - time.monotonic()))):
-                handle = sent.result()
-                break
-        if handle is None:
-            raise GlanceFailed(f"'{name}' did not accept the glance in "
-                               f"{ACCEPT_TRIES} x {ACCEPT_TIMEOUT_S:g} s: is the glance "
-                               "controller running?")
-        if not handle.accepted:
-            raise GlanceFailed(f"'{name}' rejected the glance")
-        result = handle.get_result_async()
-        done = threading.Event()
-        result.add_done_callback(lambda _f: done.set())
-        last["feedback"] = tick = time.monotonic()
-        while not done.wait(POLL_S):
-            now = time.monotonic()
-            if now - tick > FEEDBACK_TIMEOUT:  # this process stalled, not the server
-                last["feedback"], self._stalled_at = now, now
-            tick = now
-            limit = STALL_GRACE_S if now - self._stalled_at < STALL_GRACE_S else last["limit"]
-            why = None
-            if now - last["feedback"] > limit:
-                why = (f"lost the glance controller: no feedback from '{name}' for "
-                       f"{now - last['feedback']:.1f} s during a glance (is glance_controller "
-                       "running?)")
-            elif now > deadline:
-                why = f"no result from '{name}' in {self.glance_timeout:g} s"
-            if why is not None:
-                handle.cancel_goal_async()
-                raise GlanceFailed(why)
-        return result.result().result
 
     @torch.inference_mode()
     def _on_identify(self, goal_handle) -> IdentifyObject.Result:
@@ -386,6 +325,8 @@ class AgentNode(Node):
         return msg_to_image(g.pressure) if g.outcome == R.SUCCESS else np.zeros((16, 16))
 
     def _on_refine(self, goal_handle) -> RefineHam.Result:
+        """One refinement (ham_learning.refine.RefineSession) on this node's robot stack; the
+        served model is the session's (RefinedCheckpoint)."""
         import copy
 
         req, res = goal_handle.request, RefineHam.Result()
@@ -396,44 +337,28 @@ class AgentNode(Node):
         t0 = time.monotonic()
         cancelled = False
         try:
-            n, budget = int(req.glances), int(req.budget)
-            jxy, jyaw = float(req.jitter_xy), float(req.jitter_yaw)
-            if not 1 <= n <= 10:
-                raise RefineError(f"glances must be in 1..10, got {n}")
-            if budget < n:
-                raise RefineError(f"budget must cover at least one episode ({n} glances), "
-                                  f"got {budget}")
-            if not (0.0 <= jxy <= MAX_JITTER_XY and 0.0 <= jyaw <= np.pi):
-                raise RefineError(f"jitter must be in [0, {MAX_JITTER_XY}] m and [0, pi] rad, "
-                                  f"got {jxy}, {jyaw}")
+            n = int(req.glances)
             for name in ("eval_presentations", "validation_presentations"):
                 if int(getattr(req, name)) > MAX_PRESENTATIONS:
                     raise RefineError(f"{name} must be <= {MAX_PRESENTATIONS} per object, "
                                       f"got {getattr(req, name)}")
-            cfg = RefineConfig(batch=int(req.batch) or RefineConfig.batch,
-                               learning_rate=float(req.learning_rate) or RefineConfig.learning_rate)
+            if not 1 <= n <= 10:  # before a model is loaded for it
+                raise RefineError(f"glances must be in 1..10, got {n}")
             if not self.place.wait_for_service(timeout_sec=5.0):
                 raise RefineError("refine_ham places the objects itself: no sim/place_object "
                                   "(simulation only)")
             base, meta = self.model(n)
             model, names = copy.deepcopy(base), [str(o) for o in meta["objects"]]
+            cfg = RefineConfig(batch=int(req.batch) or RefineConfig.batch,
+                               learning_rate=float(req.learning_rate) or RefineConfig.learning_rate)
+            session = RefineSession(  # checks glances, budget and jitter (ValueError)
+                model, len(names), n, int(req.budget), cfg, float(req.jitter_xy),
+                float(req.jitter_yaw), int(req.seed), int(req.eval_presentations),
+                int(req.validation_presentations), int(req.validate_every) or VALIDATE_UPDATES,
+                CHECKPOINT_UPDATES, self.matmul.dtype)
             out_dir = Path(req.output_dir) if req.output_dir else self.train_dir
             out_dir.mkdir(parents=True, exist_ok=True)
-            out = out_dir / model_name(n, False)
-            session = RefineSession(
-                model, len(names), n, budget, cfg, jxy, jyaw, int(req.seed),
-                int(req.eval_presentations), int(req.validation_presentations),
-                int(req.validate_every) or VALIDATE_UPDATES, CHECKPOINT_UPDATES,
-                self.matmul.dtype)
-            validation = bool(session.validation)
-            meta_out = {**meta, "refined": {"zone": req.zone, "budget": budget,
-                                            "jitter_xy": jxy, "jitter_yaw": jyaw,
-                                            "batch": cfg.batch, "lr": cfg.learning_rate,
-                                            "seed": int(req.seed),
-                                            "validation_presentations":
-                                            int(req.validation_presentations),
-                                            "validate_every": session.validate_every,
-                                            "stacks": 1}}
+            kept = RefinedCheckpoint(out_dir / model_name(n, False), meta, session, req.zone)
 
             def feedback(phase: str, accuracy: float = 0.0) -> None:
                 r = session.result
@@ -442,46 +367,13 @@ class AgentNode(Node):
                     updates=session.refiner.updates, running_reward=session.running,
                     accuracy=accuracy))
 
-            def checkpoint(m: HAM, updates: int) -> None:
-                before = session.result.accuracy_before
-                meta_out["refined"]["accuracy_before"] = before
-                save_checkpoint(out, m, {**meta_out, "updates": updates})
-
             runner = _NodeRunner(self, req.zone, names, lambda: goal_handle.is_cancel_requested)
             try:
-                r = session.run(runner, checkpoint, feedback,
+                r = session.run(runner, kept.snapshot, feedback,
                                 lambda: goal_handle.is_cancel_requested)
             except RefineCancelled:
-                cancelled = True
-                r = session.result
-            res.accuracy_before = r.accuracy_before
-            res.episodes, res.glances_used, res.updates = r.episodes, r.glances_used, r.updates
-            res.train_accuracy, res.validation_glances = r.train_accuracy, r.validation_glances
-            if cancelled:
-                kept = out.is_file() and (validation or session.refiner.updates
-                                          >= CHECKPOINT_UPDATES)
-                res.message = (f"cancelled after {r.episodes} episodes ({r.updates} "
-                               "updates)" + (f"; {'best-validated' if validation else 'last'}"
-                                             f" checkpoint {out}" if kept else ""))
-            else:
-                res.served_updates, res.accuracy_after = r.served_updates, r.accuracy_after
-                meta_out["refined"].update(accuracy_before=r.accuracy_before,
-                                           accuracy_after=r.accuracy_after)
-                if validation:
-                    res.validation_accuracy = r.validation_accuracy
-                    meta_out["refined"].update(validation_accuracy=r.validation_accuracy,
-                                               total_updates=r.updates)
-                save_checkpoint(out, model, {**meta_out, "updates": res.served_updates})
-                self._models[n] = load_checkpoint(out)  # served as the file holds it
-                res.success, res.checkpoint = True, str(out)
-                chosen = (f"; validation ({len(session.validation)} placements): the snapshot "
-                          f"after {r.served_updates} updates, {r.validation_accuracy:.3f}"
-                          if validation else "")
-                res.message = (f"refined {n} glances with {r.glances_used} live glances "
-                               f"({r.episodes} episodes, {r.updates} updates) in "
-                               f"{time.monotonic() - t0:.0f} s{chosen}: accuracy "
-                               f"{res.accuracy_before:.3f} -> {res.accuracy_after:.3f}; "
-                               f"serving {out}")
+                cancelled, r = True, session.result
+            self._refine_result(res, r, n, kept, cancelled, time.monotonic() - t0)
         except (RefineError, GlanceFailed, CheckpointError, ValueError, OSError) as exc:
             res.message = str(exc)
             self.get_logger().error(f"refine_ham: {res.message}")
@@ -498,6 +390,33 @@ class AgentNode(Node):
         else:
             goal_handle.abort()
         return res
+
+    def _refine_result(self, res: RefineHam.Result, r, n: int, kept: RefinedCheckpoint,
+                       cancelled: bool, took: float) -> None:
+        """The goal's result from the session's; a finished run's model is written and served."""
+        res.accuracy_before = r.accuracy_before
+        res.episodes, res.glances_used, res.updates = r.episodes, r.glances_used, r.updates
+        res.train_accuracy, res.validation_glances = r.train_accuracy, r.validation_glances
+        validation = bool(kept.session.validation)
+        out = kept.path
+        if cancelled:
+            res.message = (f"cancelled after {r.episodes} episodes ({r.updates} updates)"
+                           + (f"; {'best-validated' if validation else 'last'} checkpoint "
+                              f"{out}" if kept.kept() else ""))
+            return
+        res.served_updates, res.accuracy_after = r.served_updates, r.accuracy_after
+        if validation:
+            res.validation_accuracy = r.validation_accuracy
+        kept.finish(kept.session.model, r)
+        self._models[n] = load_checkpoint(out)  # served as the file holds it
+        res.success, res.checkpoint = True, str(out)
+        chosen = (f"; validation ({len(kept.session.validation)} placements): the snapshot "
+                  f"after {r.served_updates} updates, {r.validation_accuracy:.3f}"
+                  if validation else "")
+        res.message = (f"refined {n} glances with {r.glances_used} live glances "
+                       f"({r.episodes} episodes, {r.updates} updates) in {took:.0f} s{chosen}: "
+                       f"accuracy {res.accuracy_before:.3f} -> {res.accuracy_after:.3f}; "
+                       f"serving {out}")
 
     def _publish_belief(self, model: HAM, state, zone: str, done: int, planned: int,
                         names: list[str], probs: torch.Tensor, goal_handle, x: float, phi: float,

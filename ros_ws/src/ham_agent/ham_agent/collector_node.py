@@ -20,14 +20,14 @@ import time
 from pathlib import Path
 
 import numpy as np
-import rclpy
+from haptic_common.cli import run_client
+from haptic_common.glance_client import GlanceClient, GlanceError
 from haptic_common.messages import msg_to_image, to_seconds
 from haptic_common.operator import Operator
-from haptic_common.spinning import ActionRejected, call, run_action
+from haptic_common.spinning import call
 from haptic_dataset.dataset import DatasetError, DatasetSpec, Row, part_path, save_row
 from haptic_msgs.action import ExecuteGlance
 from haptic_msgs.srv import GetDriverInfo, GetSimInfo, PlaceObject
-from rclpy.action import ActionClient
 from rclpy.node import Node
 
 R = ExecuteGlance.Result
@@ -45,14 +45,14 @@ class Collector:
     def __init__(self, node: Node, timeout: float, operator: bool = False) -> None:
         self.node, self.timeout = node, timeout
         self.operator: Operator | None = Operator(node) if operator else None
-        self.glance = ActionClient(node, ExecuteGlance, "execute_glance")
+        self.glance = GlanceClient(node, spin=node)
         self.place = node.create_client(PlaceObject, "sim/place_object")
         self.info = node.create_client(GetSimInfo, "sim/info")
         self.driver_info = node.create_client(GetDriverInfo, "driver/info")
         self.placed: tuple[str, str] | None = None
 
     def wait(self, wait_s: float) -> None:
-        if not self.glance.wait_for_server(timeout_sec=wait_s):
+        if not self.glance.wait_for_server(wait_s):
             raise GraphFailure(f"action 'execute_glance' not available after {wait_s:g} s")
         if self.operator is None and not self.place.wait_for_service(
                 timeout_sec=min(wait_s, 10.0)):
@@ -93,14 +93,13 @@ class Collector:
         self.placed = (obj, zone)
 
     def glance_once(self, zone: str, x: float, phi: float) -> ExecuteGlance.Result:
+        """A grid glance's result: ERROR tried again RETRIES times, BUSY (an earlier glance
+        still runs) waited out for up to BUSY_WAIT_S, uncounted; INVALID is a DatasetError."""
         last = None
-        busy_until = time.monotonic() + BUSY_WAIT_S
-        tries = 0
-        while tries <= RETRIES:
+        for _ in range(RETRIES + 1):
             try:
-                res, _ = run_action(self.glance, ExecuteGlance.Goal(zone=zone, x=x, phi=phi),
-                                    self.timeout, node=self.node)
-            except (TimeoutError, ActionRejected) as exc:
+                res = self.glance.glance(zone, x, phi, self.timeout, busy_for=BUSY_WAIT_S)
+            except GlanceError as exc:
                 raise GraphFailure(str(exc)) from exc
             if res.outcome == R.INVALID:
                 raise DatasetError(f"the glance controller refuses grid pose x={x} phi={phi}: "
@@ -108,8 +107,6 @@ class Collector:
             if res.outcome not in (R.ERROR, R.BUSY):
                 return res
             last = res
-            if res.outcome != R.BUSY or time.monotonic() > busy_until:
-                tries += 1  # BUSY: an earlier glance still runs; wait it out, uncounted
             time.sleep(0.5)
         raise GraphFailure(f"glance x={x:+.3f} phi={phi:+.3f} failed {RETRIES + 1} times: "
                            f"{last.message}")
@@ -165,45 +162,35 @@ def main(argv: list[str] | None = None) -> int:
     except (DatasetError, ValueError, OSError) as exc:
         print(f"dataset_collector: error: {exc}", file=sys.stderr)
         return 2
-    parts = Path(args.parts)
-    rclpy.init(args=ros_args)
-    node = Node("dataset_collector")
-    try:
-        col = Collector(node, args.timeout, operator=args.operator)
-        col.wait(args.wait)
-        info_path = parts / "sim_info.json"
-        if not info_path.exists():
-            parts.mkdir(parents=True, exist_ok=True)
-            info_path.write_text(json.dumps(col.sim_info(), indent=1))
-        done = 0
+    return run_client("dataset_collector", ros_args,
+                      lambda node: _collect(node, args, spec, rows, Path(args.parts)),
+                      failures=(GraphFailure,), errors=(DatasetError,), ctrl_c_cancels=False)
 
-        def on_glance() -> None:
-            nonlocal done
-            done += 1
-            print(f"PROGRESS {done}", flush=True)
 
-        for obj, ix in rows:
-            if part_path(parts, obj, ix).is_file():
-                continue
-            row = col.record_row(spec, obj, ix, on_glance)
-            save_row(parts, spec, row)
-            node.get_logger().info(
-                f"row {spec.objects[obj]} x={spec.x[ix]:+.2f}: "
-                f"{int((row.outcome == R.SUCCESS).sum())}/{len(spec.phi)} SUCCESS "
-                f"in {row.wall_time:.1f} s")
-    except GraphFailure as exc:
-        print(f"dataset_collector: {exc}", file=sys.stderr)
-        return 1
-    except DatasetError as exc:
-        print(f"dataset_collector: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        return 130
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+def _collect(node: Node, args: argparse.Namespace, spec: DatasetSpec, rows, parts: Path) -> int:
+    col = Collector(node, args.timeout, operator=args.operator)
+    col.wait(args.wait)
+    info_path = parts / "sim_info.json"
+    if not info_path.exists():
+        parts.mkdir(parents=True, exist_ok=True)
+        info_path.write_text(json.dumps(col.sim_info(), indent=1))
+    done = 0
+
+    def on_glance() -> None:
+        nonlocal done
+        done += 1
+        print(f"PROGRESS {done}", flush=True)
+
+    for obj, ix in rows:
+        if part_path(parts, obj, ix).is_file():
+            continue
+        row = col.record_row(spec, obj, ix, on_glance)
+        save_row(parts, spec, row)
+        node.get_logger().info(
+            f"row {spec.objects[obj]} x={spec.x[ix]:+.2f}: "
+            f"{int((row.outcome == R.SUCCESS).sum())}/{len(spec.phi)} SUCCESS "
+            f"in {row.wall_time:.1f} s")
     return 0
-
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -15,14 +15,13 @@ import argparse
 import math
 import sys
 
-import rclpy
+from haptic_common.cli import run_client
 from haptic_common.operator import Operator
 from haptic_common.spinning import ActionRejected, call, run_action
 from haptic_msgs.action import ExecuteGlance, IdentifyObject
 from haptic_msgs.srv import PlaceObject
 from rclpy.action import ActionClient
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 
 OUTCOMES = {v: k for k, v in vars(ExecuteGlance.Result).items()
             if k.isupper() and isinstance(v, int)}
@@ -39,54 +38,45 @@ def main(argv: list[str] | None = None) -> int:
                         help="a person places each object (real robot); default: the "
                              "simulator's sim/place_object, or the operator if it is absent")
     args, ros_args = parser.parse_known_args(argv)
-    # Ctrl-C must leave the context alive: the running goal is cancelled through it.
-    rclpy.init(args=ros_args, signal_handler_options=SignalHandlerOptions.NO)
-    node = Node("identify_cli")
-    right = 0
-    try:
-        ident = ActionClient(node, IdentifyObject, "identify_object")
-        place = node.create_client(PlaceObject, "sim/place_object")
-        if not ident.wait_for_server(timeout_sec=30.0):
-            print("identify_cli: the identify_object action is not available", file=sys.stderr)
-            return 1
-        operator = None
-        if args.operator or not place.wait_for_service(timeout_sec=5.0):
-            print("identify_cli: no sim/place_object: operator mode", flush=True)
-            operator = Operator(node)
-        for obj in args.objects:
-            if operator is not None:
-                operator.ask(f"place the {obj} in {args.zone}")
-            else:
-                res = call(node, place, PlaceObject.Request(object=obj, zone=args.zone), 30.0)
-                if not res.success:
-                    print(f"identify_cli: placing {obj}: {res.message}", file=sys.stderr)
-                    return 1
-            res, _ = run_action(ident, IdentifyObject.Goal(zone=args.zone,
-                                                           num_glances=args.glances),
-                                args.timeout, node=node)
-            if not res.success:
-                print(f"identify_cli: {obj}: {res.message}", file=sys.stderr)
-                return 1
-            right += res.label == obj
-            p = max(res.probabilities)
-            poses = ", ".join(f"({x:+.2f}, {phi / math.pi:+.2f}pi {OUTCOMES[o][0]})"
-                              for x, phi, o in zip(res.x, res.phi, res.outcomes, strict=True))
-            print(f"{obj:>13}: identified as {res.label:<13} p={p:.2f} "
-                  f"{'RIGHT' if res.label == obj else 'WRONG'}  {res.wall_time:.1f} s  "
-                  f"glances (x, phi, outcome): {poses}", flush=True)
-        print(f"identify_cli: {right}/{len(args.objects)} right", flush=True)
-    except (TimeoutError, ActionRejected) as exc:
-        print(f"identify_cli: {exc}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print("identify_cli: interrupted; the running identification was cancelled",
-              file=sys.stderr)
-        return 130
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_client("identify_cli", ros_args, lambda node: _identify(node, args),
+                      failures=(TimeoutError, ActionRejected),
+                      interrupted="interrupted; the running identification was cancelled")
 
+
+def _identify(node: Node, args: argparse.Namespace) -> int:
+    right = 0
+    ident = ActionClient(node, IdentifyObject, "identify_object")
+    place = node.create_client(PlaceObject, "sim/place_object")
+    if not ident.wait_for_server(timeout_sec=30.0):
+        print("identify_cli: the identify_object action is not available", file=sys.stderr)
+        return 1
+    operator = None
+    if args.operator or not place.wait_for_service(timeout_sec=5.0):
+        print("identify_cli: no sim/place_object: operator mode", flush=True)
+        operator = Operator(node)
+    for obj in args.objects:
+        if operator is not None:
+            operator.ask(f"place the {obj} in {args.zone}")
+        else:
+            res = call(node, place, PlaceObject.Request(object=obj, zone=args.zone), 30.0)
+            if not res.success:
+                print(f"identify_cli: placing {obj}: {res.message}", file=sys.stderr)
+                return 1
+        res, _ = run_action(ident, IdentifyObject.Goal(zone=args.zone,
+                                                       num_glances=args.glances),
+                            args.timeout, node=node)
+        if not res.success:
+            print(f"identify_cli: {obj}: {res.message}", file=sys.stderr)
+            return 1
+        right += res.label == obj
+        p = max(res.probabilities)
+        poses = ", ".join(f"({x:+.2f}, {phi / math.pi:+.2f}pi {OUTCOMES[o][0]})"
+                          for x, phi, o in zip(res.x, res.phi, res.outcomes, strict=True))
+        print(f"{obj:>13}: identified as {res.label:<13} p={p:.2f} "
+              f"{'RIGHT' if res.label == obj else 'WRONG'}  {res.wall_time:.1f} s  "
+              f"glances (x, phi, outcome): {poses}", flush=True)
+    print(f"identify_cli: {right}/{len(args.objects)} right", flush=True)
+    return 0
 
 if __name__ == "__main__":
     sys.exit(main())

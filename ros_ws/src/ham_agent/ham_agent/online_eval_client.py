@@ -17,7 +17,7 @@ import time
 from dataclasses import asdict
 from pathlib import Path
 
-import rclpy
+from haptic_common.cli import run_client
 from haptic_common.spinning import ActionRejected, call, run_action
 from haptic_msgs.action import IdentifyObject
 from haptic_msgs.srv import PlaceObject
@@ -73,29 +73,22 @@ def main(argv: list[str] | None = None) -> int:
     except EvalError as exc:
         print(f"online_eval_client: error: {exc}", file=sys.stderr)
         return 2
-    rclpy.init(args=ros_args)
-    node = Node("online_eval_client")
-    try:
-        place = node.create_client(PlaceObject, "sim/place_object")
-        ident = ActionClient(node, IdentifyObject, "identify_object")
-        if not ident.wait_for_server(timeout_sec=args.wait):
-            raise GraphFailure(f"action 'identify_object' not available after {args.wait:g} s")
-        if not place.wait_for_service(timeout_sec=args.wait):
-            raise GraphFailure(f"service 'sim/place_object' not available after {args.wait:g} s")
-        time.sleep(0.3)  # a first request sent before the server matched its reply is lost
-        for p in jobs:
-            a = present(node, place, ident, p, args.timeout)
-            print("RESULT " + json.dumps(asdict(a)), flush=True)
-    except GraphFailure as exc:
-        print(f"online_eval_client: {exc}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        return 130
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_client("online_eval_client", ros_args, lambda node: _serve(node, args, jobs),
+                      failures=(GraphFailure,), ctrl_c_cancels=False)
 
+
+def _serve(node: Node, args: argparse.Namespace, jobs) -> int:
+    place = node.create_client(PlaceObject, "sim/place_object")
+    ident = ActionClient(node, IdentifyObject, "identify_object")
+    if not ident.wait_for_server(timeout_sec=args.wait):
+        raise GraphFailure(f"action 'identify_object' not available after {args.wait:g} s")
+    if not place.wait_for_service(timeout_sec=args.wait):
+        raise GraphFailure(f"service 'sim/place_object' not available after {args.wait:g} s")
+    time.sleep(0.3)  # a first request sent before the server matched its reply is lost
+    for p in jobs:
+        a = present(node, place, ident, p, args.timeout)
+        print("RESULT " + json.dumps(asdict(a)), flush=True)
+    return 0
 
 if __name__ == "__main__":
     sys.exit(main())

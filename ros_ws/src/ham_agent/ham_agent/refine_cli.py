@@ -19,12 +19,11 @@ import argparse
 import math
 import sys
 
-import rclpy
+from haptic_common.cli import run_client
 from haptic_common.spinning import ActionRejected, run_action
 from haptic_msgs.action import RefineHam
 from rclpy.action import ActionClient
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 
 
 def parse_jitter(text: str) -> tuple[float, float]:
@@ -78,10 +77,13 @@ def main(argv: list[str] | None = None) -> int:
                           validate_every=args.validate_every)
     from tqdm import tqdm
 
-    rclpy.init(args=ros_args, signal_handler_options=SignalHandlerOptions.NO)
-    node = Node("refine_cli")
     bar = tqdm(total=args.budget, unit="glance", desc="refine_ham", dynamic_ncols=True)
+    return run_client("refine_cli", ros_args, lambda node: _refine(node, args, goal, bar),
+                      failures=(TimeoutError, ActionRejected),
+                      interrupted="interrupted; the goal was cancelled", on_exit=bar.close)
 
+
+def _refine(node: Node, args: argparse.Namespace, goal: RefineHam.Goal, bar) -> int:
     def on_feedback(fb) -> None:
         bar.n = int(fb.glances_used)
         post = {"phase": fb.phase, "episodes": fb.episodes, "updates": fb.updates}
@@ -92,40 +94,27 @@ def main(argv: list[str] | None = None) -> int:
         bar.set_postfix(post, refresh=False)
         bar.refresh()
 
-    try:
-        client = ActionClient(node, RefineHam, "refine_ham")
-        if not client.wait_for_server(timeout_sec=30.0):
-            print("refine_cli: the refine_ham action is not available", file=sys.stderr)
-            return 1
-        res, _ = run_action(client, goal, args.timeout, feedback=on_feedback, node=node)
-        bar.close()
-        if not res.success:
-            print(f"refine_cli: {res.message}", file=sys.stderr)
-            return 1
-        measured = (f"accuracy {res.accuracy_before:.3f} -> {res.accuracy_after:.3f} "
-                    f"({args.eval} greedy identifications per object)" if args.eval
-                    else "accuracy not measured (--eval 0)")
-        print(f"refine_cli: {measured}, {res.glances_used} glances, "
-              f"{res.episodes} episodes, {res.updates} updates, training accuracy "
-              f"{res.train_accuracy:.3f}; checkpoint {res.checkpoint}", flush=True)
-        if args.validate:
-            print(f"refine_cli: served the snapshot after {res.served_updates} of "
-                  f"{res.updates} updates (validation {res.validation_accuracy:.3f} on "
-                  f"{args.validate} placements per object, {res.validation_glances} glances)",
-                  flush=True)
-    except (TimeoutError, ActionRejected) as exc:
-        bar.close()
-        print(f"refine_cli: {exc}", file=sys.stderr)
+    client = ActionClient(node, RefineHam, "refine_ham")
+    if not client.wait_for_server(timeout_sec=30.0):
+        print("refine_cli: the refine_ham action is not available", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
-        bar.close()
-        print("refine_cli: interrupted; the goal was cancelled", file=sys.stderr)
-        return 130
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    res, _ = run_action(client, goal, args.timeout, feedback=on_feedback, node=node)
+    bar.close()
+    if not res.success:
+        print(f"refine_cli: {res.message}", file=sys.stderr)
+        return 1
+    measured = (f"accuracy {res.accuracy_before:.3f} -> {res.accuracy_after:.3f} "
+                f"({args.eval} greedy identifications per object)" if args.eval
+                else "accuracy not measured (--eval 0)")
+    print(f"refine_cli: {measured}, {res.glances_used} glances, "
+          f"{res.episodes} episodes, {res.updates} updates, training accuracy "
+          f"{res.train_accuracy:.3f}; checkpoint {res.checkpoint}", flush=True)
+    if args.validate:
+        print(f"refine_cli: served the snapshot after {res.served_updates} of "
+              f"{res.updates} updates (validation {res.validation_accuracy:.3f} on "
+              f"{args.validate} placements per object, {res.validation_glances} glances)",
+              flush=True)
     return 0
-
 
 if __name__ == "__main__":
     sys.exit(main())

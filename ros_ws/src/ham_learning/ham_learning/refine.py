@@ -22,9 +22,10 @@ order a one-by-one run draws them, and the stacks only glance where the policy s
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Protocol
+from pathlib import Path
+from typing import Any, Protocol
 
 import numpy as np
 import torch
@@ -32,6 +33,7 @@ from haptic_common.zones import PHI_LIMIT
 from haptic_dataset.lookup import normalise_pressure
 
 from .arithmetic import inference_context
+from .checkpoint import save_checkpoint
 from .model import HAM, Episode, Losses, ham_loss
 
 MAX_JITTER_XY = 0.05  # m: placement jitter beyond this could leave the zone
@@ -372,3 +374,41 @@ class RefineSession:
             res.served_updates = refiner.updates
         res.accuracy_after = self.evaluate(runner, "eval_after", feedback)
         return res
+
+
+class RefinedCheckpoint:
+    """Where a refinement keeps its model: the base model's metadata plus what refined it
+    (`refined`: zone, budget, jitter, learning settings, seed, validation, stacks, accuracies),
+    a snapshot whenever the session asks (`snapshot`, its checkpoint callback) and the served
+    model at the end (`finish`). The agent's refine_ham and refine_cluster both write it."""
+
+    def __init__(self, path: Path, meta: Mapping[str, Any], session: RefineSession, zone: str,
+                 stacks: int = 1, **extra: Any) -> None:
+        self.path, self.session = Path(path), session
+        s = session
+        self.meta = {**meta, "refined": {
+            "zone": zone, "budget": s.budget, "jitter_xy": s.jitter_xy,
+            "jitter_yaw": s.jitter_yaw, "batch": s.cfg.batch, "lr": s.cfg.learning_rate,
+            "seed": s.seed, "validation_presentations": s.validation_presentations,
+            "validate_every": s.validate_every, "stacks": stacks, **extra}}
+
+    def snapshot(self, model: HAM, updates: int) -> None:
+        self.meta["refined"]["accuracy_before"] = self.session.result.accuracy_before
+        save_checkpoint(self.path, model, {**self.meta, "updates": updates})
+
+    def finish(self, model: HAM, r: RefineResult) -> None:
+        """The served model (the best-validated snapshot, or the last) with the run's
+        figures."""
+        refined = self.meta["refined"]
+        refined.update(accuracy_before=r.accuracy_before, accuracy_after=r.accuracy_after,
+                       total_updates=r.updates)
+        if self.session.validation:
+            refined["validation_accuracy"] = r.validation_accuracy
+        save_checkpoint(self.path, model, {**self.meta, "updates": r.served_updates})
+
+    def kept(self) -> bool:
+        """After a cancel: whether a snapshot was written (the best-validated, or the last
+        of every `checkpoint_every` updates)."""
+        s = self.session
+        return self.path.is_file() and (bool(s.validation)
+                                        or s.refiner.updates >= s.checkpoint_every)

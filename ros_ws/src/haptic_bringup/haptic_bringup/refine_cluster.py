@@ -99,9 +99,9 @@ def main(argv: list[str] | None = None) -> int:
         if getattr(args, name) < 0:
             parser.error(f"--{name.replace('_', '-')} must be >= 0")
     from ham_learning.arithmetic import resolve_matmul
-    from ham_learning.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+    from ham_learning.checkpoint import CheckpointError, load_checkpoint
     from ham_learning.paths import default_models_dir, model_name
-    from ham_learning.refine import RefineConfig, RefineSession
+    from ham_learning.refine import RefineConfig, RefinedCheckpoint, RefineSession
     from haptic_common.zones import ZoneConfig
     from tqdm import tqdm
 
@@ -130,12 +130,7 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out) / model_name(args.glances, False)
     per_eval = args.eval * len(names) * args.glances
     total = (args.budget // args.glances) * args.glances + 2 * per_eval
-    meta_out = {**meta, "refined": {"zone": args.zone, "budget": args.budget,
-                                    "jitter_xy": args.jitter[0], "jitter_yaw": args.jitter[1],
-                                    "batch": cfg.batch, "lr": cfg.learning_rate,
-                                    "seed": args.seed, "validation_presentations": args.validate,
-                                    "validate_every": session.validate_every, "stacks": n,
-                                    "ray": args.ray}}
+    kept = RefinedCheckpoint(out, meta, session, args.zone, stacks=n, ray=args.ray)
     bar = tqdm(total=total, unit="glance", desc="refine_cluster", dynamic_ncols=True)
     glances_done = [0]
 
@@ -148,17 +143,13 @@ def main(argv: list[str] | None = None) -> int:
             f"{accuracy:.3f}" if phase != "refine" else f"{session.running:.3f}")
         bar.set_postfix(post, refresh=False)
 
-    def checkpoint(m, updates: int) -> None:
-        meta_out["refined"]["accuracy_before"] = session.result.accuracy_before
-        save_checkpoint(out, m, {**meta_out, "updates": updates})
-
     hosts = ", ".join(f"{s.k}: {s.info['host']} ({s.info['node_ip']})" for s in stacks)
     print(f"refine_cluster: {n} robot stack(s) on the Ray cluster at {args.ray}: {hosts}",
           flush=True)
     t0 = time.monotonic()
     try:
         with cluster.sigterm_as_interrupt():
-            r = session.run(ClusterRunner(stacks, args.zone, names, matmul), checkpoint,
+            r = session.run(ClusterRunner(stacks, args.zone, names, matmul), kept.snapshot,
                             feedback)
     except KeyboardInterrupt:
         bar.close()
@@ -172,11 +163,7 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         cluster.stop_stacks(stacks)
     bar.close()
-    meta_out["refined"].update(accuracy_before=r.accuracy_before,
-                               accuracy_after=r.accuracy_after, total_updates=r.updates)
-    if session.validation:
-        meta_out["refined"]["validation_accuracy"] = r.validation_accuracy
-    save_checkpoint(out, model, {**meta_out, "updates": r.served_updates})
+    kept.finish(model, r)
     measured = (f"accuracy {r.accuracy_before:.3f} -> {r.accuracy_after:.3f} ({args.eval} "
                 "greedy identifications per object)" if args.eval else "accuracy not measured")
     print(f"refine_cluster: {measured}, {r.glances_used} glances, {r.episodes} episodes, "

@@ -84,7 +84,7 @@ class RobotStack:
         self.collector = Collector(self._node, self.timeout)
         self._identify = ActionClient(self._node, IdentifyObject, "identify_object")
         deadline = time.monotonic() + wait_s
-        while not self.collector.glance.wait_for_server(timeout_sec=0.5):
+        while not self.collector.glance.wait_for_server(0.5):
             self._check_graph()
             if time.monotonic() > deadline:
                 raise StackFailure(self._failure(f"no execute_glance after {wait_s:g} s"))

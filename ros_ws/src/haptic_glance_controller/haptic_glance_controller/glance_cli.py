@@ -12,14 +12,13 @@ from __future__ import annotations
 import argparse
 import sys
 
-import rclpy
+from haptic_common.cli import run_client
+from haptic_common.glance_client import GlanceClient, GlanceError
 from haptic_common.messages import msg_to_image
-from haptic_common.spinning import ActionRejected, call, run_action
+from haptic_common.spinning import call
 from haptic_msgs.action import ExecuteGlance
 from haptic_msgs.srv import PlaceObject
-from rclpy.action import ActionClient
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 
 OUTCOMES = {v: k for k, v in vars(ExecuteGlance.Result).items()
             if k.isupper() and isinstance(v, int)}
@@ -35,46 +34,37 @@ def main(argv: list[str] | None = None) -> int:
     args, ros_args = parser.parse_known_args(argv)
     if len(args.x) != len(args.phi):
         parser.error("--x and --phi need the same number of values")
-    # Ctrl-C must leave the context alive: the running goal is cancelled through it.
-    rclpy.init(args=ros_args, signal_handler_options=SignalHandlerOptions.NO)
-    node = Node("glance_cli")
-    try:
-        glance = ActionClient(node, ExecuteGlance, "execute_glance")
-        if not glance.wait_for_server(timeout_sec=args.timeout):
-            print("glance_cli: the execute_glance action is not available", file=sys.stderr)
-            return 1
-        if args.object:
-            place = node.create_client(PlaceObject, "sim/place_object")
-            if not place.wait_for_service(timeout_sec=10.0):
-                print("glance_cli: sim/place_object not available", file=sys.stderr)
-                return 1
-            res = call(node, place, PlaceObject.Request(object=args.object, zone=args.zone),
-                       args.timeout)
-            print(f"place {args.object} in {args.zone}: {res.message}", flush=True)
-            if not res.success:
-                return 1
-        for x, phi in zip(args.x, args.phi, strict=True):
-            res, _ = run_action(glance, ExecuteGlance.Goal(zone=args.zone, x=x, phi=phi),
-                                args.timeout, node=node)
-            line = (f"glance x={x:+.2f} phi={phi:+.3f}: {OUTCOMES.get(res.outcome, res.outcome)}"
-                    f" peak {res.peak_force:.1f} N, {res.wall_time:.2f} s wall")
-            if res.outcome == ExecuteGlance.Result.SUCCESS:
-                img = msg_to_image(res.pressure)
-                line += f", {int((img > 0.05).sum())} taxels, max {img.max():.2f}"
-            else:
-                line += f" ({res.message})"
-            print(line, flush=True)
-    except (TimeoutError, ActionRejected) as exc:
-        print(f"glance_cli: {exc}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print("glance_cli: interrupted; the running glance was cancelled", file=sys.stderr)
-        return 130
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_client("glance_cli", ros_args, lambda node: _glances(node, args),
+                      failures=(TimeoutError, GlanceError),
+                      interrupted="interrupted; the running glance was cancelled")
 
+
+def _glances(node: Node, args: argparse.Namespace) -> int:
+    glance = GlanceClient(node, spin=node)
+    if not glance.wait_for_server(args.timeout):
+        print("glance_cli: the execute_glance action is not available", file=sys.stderr)
+        return 1
+    if args.object:
+        place = node.create_client(PlaceObject, "sim/place_object")
+        if not place.wait_for_service(timeout_sec=10.0):
+            print("glance_cli: sim/place_object not available", file=sys.stderr)
+            return 1
+        res = call(node, place, PlaceObject.Request(object=args.object, zone=args.zone),
+                   args.timeout)
+        print(f"place {args.object} in {args.zone}: {res.message}", flush=True)
+        if not res.success:
+            return 1
+    for x, phi in zip(args.x, args.phi, strict=True):
+        res = glance.glance(args.zone, x, phi, args.timeout, busy_for=0.0)  # BUSY: said
+        line = (f"glance x={x:+.2f} phi={phi:+.3f}: {OUTCOMES.get(res.outcome, res.outcome)}"
+                f" peak {res.peak_force:.1f} N, {res.wall_time:.2f} s wall")
+        if res.outcome == ExecuteGlance.Result.SUCCESS:
+            img = msg_to_image(res.pressure)
+            line += f", {int((img > 0.05).sum())} taxels, max {img.max():.2f}"
+        else:
+            line += f" ({res.message})"
+        print(line, flush=True)
+    return 0
 
 if __name__ == "__main__":
     sys.exit(main())

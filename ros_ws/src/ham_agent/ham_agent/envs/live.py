@@ -37,15 +37,10 @@ from ham_learning.envs.spaces import (
     pose_space,
     time_step,
 )
+from haptic_common.glance_client import ACTION, GlanceClient, GlanceError, touched
 from haptic_common.messages import msg_to_image
 from haptic_common.operator import Operator
-from haptic_common.spinning import (
-    ActionRejected,
-    SafeActionClient,
-    run_action,
-    spin,
-    wait_future,
-)
+from haptic_common.spinning import spin, wait_future
 from haptic_common.zones import PHI_LIMIT
 from haptic_dataset.paths import default_dataset_path
 from haptic_msgs.action import ExecuteGlance
@@ -55,11 +50,9 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 R = ExecuteGlance.Result
-ACTION = "execute_glance"
 PLACE_SERVICE = "sim/place_object"
 PLACE_TIMEOUT_S = 30.0  # s: placing resets the scene (~0.1 s); longer means it is gone
 DISCOVERY_SETTLE_S = 1.0  # s: let the server discover us back before the first goal
-BUSY_RETRY_S = 0.5  # s: another client's glance (or one whose acceptance was lost) runs
 _names = itertools.count()
 
 
@@ -123,7 +116,7 @@ class LiveHapticGlanceEnv(ap_gym.ActiveClassificationEnv):
         try:
             self._node = Node(f"haptic_glance_env_{os.getpid()}_{next(_names)}",
                               context=self._context)
-            self._glance = SafeActionClient(self._node, ExecuteGlance, ACTION)
+            self._glance = GlanceClient(self._node)  # spun by this env's thread
             self._place = (self._node.create_client(PlaceObject, PLACE_SERVICE)
                            if placement == "sim" else None)
             self._operator = _SpunOperator(self._node) if placement == "operator" else None
@@ -146,7 +139,7 @@ class LiveHapticGlanceEnv(ap_gym.ActiveClassificationEnv):
                 f"or the demo graph without the agent, with ROS_DOMAIN_ID={self.domain_id})?")
 
     def _connect(self, timeout: float) -> None:
-        if not self._glance.wait_for_server(timeout_sec=timeout):
+        if not self._glance.wait_for_server(timeout):
             raise RuntimeError(f"no '{ACTION}' action server after {timeout:g} s "
                                f"{self._where()}")
         if self._place is not None and not self._place.wait_for_service(timeout_sec=timeout):
@@ -208,19 +201,13 @@ class LiveHapticGlanceEnv(ap_gym.ActiveClassificationEnv):
                 False, {}, np.int64(self._label))
 
     def _run_glance(self, x: float, phi: float) -> ExecuteGlance.Result:
-        """The glance's result; BUSY is retried (as the agent does) until the deadline, and
-        outcomes that are no touch (INVALID, BUSY, ERROR, CANCELED) raise: no observation."""
-        deadline = time.monotonic() + self.goal_timeout
-        goal = ExecuteGlance.Goal(zone=self.zone, x=x, phi=phi)
-        while True:
-            try:
-                res, _ = run_action(self._glance, goal, max(1.0, deadline - time.monotonic()))
-            except (TimeoutError, ActionRejected) as exc:
-                raise RuntimeError(f"{exc} {self._where()}") from None
-            if res.outcome != R.BUSY or time.monotonic() > deadline:
-                break
-            time.sleep(BUSY_RETRY_S)
-        if res.outcome in (R.INVALID, R.BUSY, R.ERROR, R.CANCELED):
+        """The glance's result (BUSY retried until the timeout, as the agent does); a glance
+        that did not touch (INVALID, BUSY, ERROR, CANCELED) raises: no observation."""
+        try:
+            res = self._glance.glance(self.zone, x, phi, self.goal_timeout)
+        except GlanceError as exc:
+            raise RuntimeError(f"{exc} {self._where()}") from None
+        if not touched(res):
             raise RuntimeError(f"'{ACTION}' x={x:+.3f} phi={phi:+.3f} in {self.zone} "
                                f"failed (outcome {res.outcome}): {res.message}")
         return res

@@ -1,9 +1,8 @@
 """`ham_agent`: identifies the object in a zone online with a trained HAM.
 
 The `identify_object` action (haptic_msgs/action/IdentifyObject, goal: zone, num_glances,
-confidence) loads the model trained for that many glances (shipped in ham_agent/models, or
-`models_dir`)
-and runs the HAM's episode step API (`begin`, `next_pose`, `step`: the same calls training
+confidence) loads the model trained for that many glances (shipped in ham_learning/models, or
+`models_dir`) and runs ham_learning.identify (the HAM's episode step API, the calls training
 makes on the dataset) against the robot: each pose runs as an `execute_glance` goal, and its
 pressure image (all-zero for a failed glance, as in the dataset) is folded into the LSTM.
 After each glance it publishes the belief (feedback and `ham/belief`); after the last it
@@ -38,27 +37,24 @@ aborted, naming it.
 
 from __future__ import annotations
 
+import copy
 import sys
 import threading
 import time
-import traceback
 from pathlib import Path
 
 import numpy as np
 import torch
-from ham_learning.arithmetic import inference_context, resolve_matmul
-from ham_learning.checkpoint import CheckpointError, load_checkpoint
+from ham_learning.arithmetic import resolve_matmul
+from ham_learning.checkpoint import CheckpointError
+from ham_learning.identify import GlanceStep, identify
 from ham_learning.model import HAM, HamConfig
 from ham_learning.paths import default_models_dir, model_name
 from ham_learning.refine import (
-    EpisodeRecord,
-    Placement,
     RefineCancelled,
     RefineConfig,
     RefinedCheckpoint,
     RefineSession,
-    greedy_answer,
-    policy_episode,
 )
 from ham_learning.resume import ResumeError, TrainingInterrupted
 from ham_learning.train_config import TrainConfig, load_config
@@ -71,9 +67,7 @@ from haptic_common.spinning import (
     init,
     spin_with_helper,
 )
-from haptic_common.zones import PHI_LIMIT
 from haptic_dataset.dataset import DatasetError, load_dataset
-from haptic_dataset.lookup import normalise_pressure
 from haptic_dataset.paths import default_dataset_path
 from haptic_msgs.action import ExecuteGlance, IdentifyObject, RefineHam, TrainHam
 from haptic_msgs.msg import ObjectBelief
@@ -81,6 +75,10 @@ from haptic_msgs.srv import PlaceObject
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
+
+from .goals import serve_goal
+from .model_store import ModelStore
+from .refine_runner import NodeRunner
 
 R = ExecuteGlance.Result
 FEEDBACK_STEPS = 25  # train_ham: feedback every this many steps (and at every evaluation)
@@ -111,7 +109,7 @@ class AgentNode(Node):
     def __init__(self) -> None:
         super().__init__("ham_agent")
         models = self.declare_parameter("models_dir", "").value
-        self.models_dir = Path(models) if models else default_models_dir()
+        self.models = ModelStore(Path(models) if models else default_models_dir())
         self.default_glances = int(self.declare_parameter("default_glances", 4).value)
         self.default_confidence = float(self.declare_parameter("default_confidence", 0.95).value)
         if not 0.0 <= self.default_confidence <= 1.0:  # NaN fails too
@@ -127,7 +125,6 @@ class AgentNode(Node):
         # the model's matmuls in identification and refinement (train_ham: ham.yaml's own)
         self.matmul = resolve_matmul(self.declare_parameter("matmul", "auto").value)
         self.gen = torch.Generator().manual_seed(seed)
-        self._models: dict[int, tuple[HAM, dict]] = {}
         self._lock = threading.Lock()  # one identification at a time
         self.pub = self.create_publisher(ObjectBelief, "ham/belief", 10)
         self.io = helper_node(self, "io")
@@ -146,24 +143,13 @@ class AgentNode(Node):
                                            goal_callback=lambda _g: GoalResponse.ACCEPT,
                                            cancel_callback=lambda _h: CancelResponse.ACCEPT,
                                            callback_group=ReentrantCallbackGroup())
-        have = sorted(p.name for p in self.models_dir.glob("ham_g*.pt"))
-        self.get_logger().info(f"identify_object ready; models in {self.models_dir}: "
+        have = self.models.available()
+        self.get_logger().info(f"identify_object ready; models in {self.models.models_dir}: "
                                f"{', '.join(have) or 'none'}; policy {self.policy}; matmul "
                                f"{self.matmul.dtype} ({self.matmul.reason})")
 
     def model(self, glances: int) -> tuple[HAM, dict]:
-        """The model trained for `glances` glances; CheckpointError naming the file if it is
-        missing, damaged, or not a model that names its classes for that many glances."""
-        if glances not in self._models:
-            path = self.models_dir / model_name(glances, False)
-            model, meta = load_checkpoint(path)
-            if "objects" not in meta:
-                raise CheckpointError(f"{path}: meta lacks 'objects' (the class names)")
-            if meta.get("glances", glances) != glances:
-                raise CheckpointError(f"{path}: trained for {meta['glances']} glances, not "
-                                      f"{glances}")
-            self._models[glances] = model, meta
-        return self._models[glances]
+        return self.models.get(glances)
 
     def run_glance(self, zone: str, x: float, phi: float) -> ExecuteGlance.Result:
         """A glance that touched, or GlanceFailed naming why not."""
@@ -178,7 +164,6 @@ class AgentNode(Node):
             raise GlanceFailed(f"glance x={x:+.2f} phi={phi:+.3f} failed: {res.message}")
         return res
 
-    @torch.inference_mode()
     def _on_identify(self, goal_handle) -> IdentifyObject.Result:
         req, res = goal_handle.request, IdentifyObject.Result()
         t0 = time.monotonic()
@@ -188,80 +173,52 @@ class AgentNode(Node):
             res.message = f"confidence must be in [0, 1] (0 = all glances), got {sure}"
             goal_handle.abort()
             return res
-        if not self._lock.acquire(blocking=False):
-            res.message = "busy: an identification is running"
-            goal_handle.abort()
-            return res
-        cancelled = False
-        try:
+
+        def work() -> str:
             model, meta = self.model(n)
             names = [str(o) for o in meta.get("objects", [])]
-            state = model.begin(1)
-            probs = None
-            for k in range(n):
-                if goal_handle.is_cancel_requested:
-                    cancelled = True
-                    break
-                pose, _, _ = model.next_pose(state, greedy=self.policy == "greedy",
-                                             generator=self.gen)
-                x, phi = float(pose[0, 0]), float(pose[0, 1]) * PHI_LIMIT
-                g = self.run_glance(req.zone, x, phi)
-                img = msg_to_image(g.pressure) if g.outcome == R.SUCCESS else np.zeros((16, 16))
-                p = normalise_pressure(torch.as_tensor(img, dtype=torch.float32).reshape(1, -1))
-                with inference_context(self.matmul.dtype):
-                    state = model.step(state, p, pose)
-                probs = state.log_probs.exp()[0]
-                res.x.append(x)
-                res.phi.append(phi)
-                res.outcomes.append(int(g.outcome))
-                self._publish_belief(model, state, req.zone, k + 1, n, names, probs, goal_handle,
-                                     x, phi, int(g.outcome))
-                if sure > 0.0 and float(probs.max()) >= sure:
-                    break
-            if probs is not None:
-                best = int(torch.argmax(probs))
-                res.label = names[best]
-                res.probabilities, res.class_names = probs.tolist(), names
-            if cancelled:
-                res.message = (f"cancelled after {len(res.x)} of {n} glances"
-                               + (f"; belief so far: {res.label}" if probs is not None else ""))
-            else:
-                res.success = True
-                early = f" of {n} (sure: p >= {sure:g})" if len(res.x) < n else ""
-                res.message = (f"{res.label} (p = {max(res.probabilities):.3f}) "
-                               f"after {len(res.x)}{early} glances")
-        except (CheckpointError, GlanceFailed) as exc:
-            res.success, res.message = False, str(exc)
-            self.get_logger().error(res.message)
-        except Exception as exc:  # a bug must still answer the goal with what went wrong
-            res.success, res.message = False, f"internal error: {type(exc).__name__}: {exc}"
-            self.get_logger().error(f"{res.message}\n{traceback.format_exc()}")
-        finally:
-            self._lock.release()
+
+            def on_glance(step: GlanceStep) -> None:
+                self.pub.publish(ObjectBelief(
+                    zone=req.zone, glances_done=step.done, glances_planned=step.planned,
+                    class_names=names, probabilities=step.probabilities, next_x=step.next_x,
+                    next_phi=step.next_phi))
+                goal_handle.publish_feedback(IdentifyObject.Feedback(
+                    glances_done=step.done, glances_planned=step.planned, x=step.x,
+                    phi=step.phi, outcome=step.outcome, class_names=names,
+                    probabilities=step.probabilities))
+
+            ident = identify(model, names, lambda x, phi: self._glance_image(req.zone, x, phi), n,
+                             sure=sure,
+                             greedy=self.policy == "greedy", generator=self.gen,
+                             matmul=self.matmul.dtype, on_glance=on_glance,
+                             cancelled=lambda: goal_handle.is_cancel_requested)
+            res.x, res.phi, res.outcomes = ident.x, ident.phi, ident.outcomes
+            if ident.label:
+                res.label, res.probabilities, res.class_names = (ident.label,
+                                                                 ident.probabilities, names)
+            res.message = ident.summary(n, sure)
+            res.wall_time = time.monotonic() - t0
+            if ident.cancelled:
+                return "canceled"
+            res.success = True
+            return "succeeded"
+
+        serve_goal(goal_handle, res, self._lock, "busy: an identification is running", work,
+                   (CheckpointError, GlanceFailed), self.get_logger(), f"identify {req.zone}")
         res.wall_time = time.monotonic() - t0
-        if cancelled:
-            goal_handle.canceled()
-        elif res.success:
-            self.get_logger().info(f"{req.zone}: {res.message} ({res.wall_time:.1f} s)")
-            goal_handle.succeed()
-        else:
-            goal_handle.abort()
         return res
 
     def _on_train(self, goal_handle) -> TrainHam.Result:
         req, res = goal_handle.request, TrainHam.Result()
-        if not self._train_lock.acquire(blocking=False):
-            res.message = "busy: a training is running"
-            goal_handle.abort()
-            return res
-        t0 = time.monotonic()
-        try:
+
+        def work() -> str:
+            t0 = time.monotonic()
             n = int(req.glances)
             if not 1 <= n <= 10:
                 raise ValueError(f"glances must be in 1..10, got {n}")
             cfg = load_config(req.config or None)
             tc = TrainConfig.from_config(cfg, glances=n, steps=int(req.steps) or None)
-            model_cfg = HamConfig.from_config(cfg)
             ds_path = Path(req.dataset) if req.dataset else default_dataset_path()
             ds = load_dataset(ds_path)
             out_dir = Path(req.output_dir) if req.output_dir else self.train_dir
@@ -279,36 +236,26 @@ class AgentNode(Node):
                     train_reward=float(running),
                     accuracy=float(ev["accuracy"]) if ev else 0.0))
 
-            metrics = train(ds, model_cfg, tc, out, progress=False, on_step=on_step,
-                            stop=lambda: goal_handle.is_cancel_requested)
-            model, meta = load_checkpoint(out)  # what the file holds is what is served
-            self._models[n] = model, meta
+            try:
+                metrics = train(ds, HamConfig.from_config(cfg), tc, out, progress=False,
+                                on_step=on_step, stop=lambda: goal_handle.is_cancel_requested)
+            except TrainingInterrupted as exc:
+                res.message = (f"cancelled at step {exc.step} of {tc.steps}; "
+                               + (f"the state is in {exc.resume}: the same goal resumes from "
+                                  "it" if exc.resume else "nothing to resume"))
+                return "canceled"
+            self.models.serve(n, out)  # what the file holds is what is served
             final = metrics["final"]
             res.success, res.checkpoint = True, str(out)
             res.accuracy_by_glance = [float(a) for a in final["accuracy_by_glance"]]
             res.train_seconds = float(metrics["train_seconds"])
             res.message = (f"trained {n} glances in {time.monotonic() - t0:.0f} s: accuracy "
                            f"{final['accuracy'] * 100:.1f} % offline; serving {out}")
-        except TrainingInterrupted as exc:
-            res.message = (f"cancelled at step {exc.step} of {tc.steps}; "
-                           + (f"the state is in {exc.resume}: the same goal resumes from it"
-                              if exc.resume else "nothing to resume"))
-            goal_handle.canceled()
-            return res
-        except (DatasetError, CheckpointError, ResumeError, ValueError, OSError) as exc:
-            res.message = str(exc)
-            self.get_logger().error(f"train_ham: {res.message}")
-        except Exception as exc:  # a bug must still answer the goal with what went wrong
-            res.message = f"internal error: {type(exc).__name__}: {exc}"
-            self.get_logger().error(f"train_ham: {res.message}\n{traceback.format_exc()}")
-        finally:
-            self._train_lock.release()
-        if res.success:
-            self.get_logger().info(f"train_ham: {res.message}")
-            goal_handle.succeed()
-        else:
-            goal_handle.abort()
-        return res
+            return "succeeded"
+
+        return serve_goal(goal_handle, res, self._train_lock, "busy: a training is running",
+                          work, (DatasetError, CheckpointError, ResumeError, ValueError, OSError),
+                          self.get_logger(), "train_ham")
 
     # ------------------------------------------------------------------ refine_ham
     def _place(self, obj: str, zone: str, dx: float, dy: float, dyaw: float) -> None:
@@ -321,22 +268,21 @@ class AgentNode(Node):
             raise RefineError(f"placing {obj} in {zone} failed: {res.message}")
 
     def _image(self, zone: str, x: float, phi: float) -> np.ndarray:
+        return self._glance_image(zone, x, phi)[1]
+
+    def _glance_image(self, zone: str, x: float, phi: float) -> tuple[int, np.ndarray]:
+        """One glance's outcome and image (all-zero unless SUCCESS, as in the dataset)."""
         g = self.run_glance(zone, x, phi)
-        return msg_to_image(g.pressure) if g.outcome == R.SUCCESS else np.zeros((16, 16))
+        image = msg_to_image(g.pressure) if g.outcome == R.SUCCESS else np.zeros((16, 16))
+        return int(g.outcome), image
 
     def _on_refine(self, goal_handle) -> RefineHam.Result:
         """One refinement (ham_learning.refine.RefineSession) on this node's robot stack; the
         served model is the session's (RefinedCheckpoint)."""
-        import copy
-
         req, res = goal_handle.request, RefineHam.Result()
-        if not self._train_lock.acquire(blocking=False):
-            res.message = "busy: a training or refinement is running"
-            goal_handle.abort()
-            return res
-        t0 = time.monotonic()
-        cancelled = False
-        try:
+
+        def work() -> str:
+            t0 = time.monotonic()
             n = int(req.glances)
             for name in ("eval_presentations", "validation_presentations"):
                 if int(getattr(req, name)) > MAX_PRESENTATIONS:
@@ -367,29 +313,21 @@ class AgentNode(Node):
                     updates=session.refiner.updates, running_reward=session.running,
                     accuracy=accuracy))
 
-            runner = _NodeRunner(self, req.zone, names, lambda: goal_handle.is_cancel_requested)
+            cancelled = lambda: goal_handle.is_cancel_requested  # noqa: E731
+            runner = NodeRunner(self._place, self._image, self.matmul.dtype, req.zone, names,
+                                cancelled)
             try:
-                r = session.run(runner, kept.snapshot, feedback,
-                                lambda: goal_handle.is_cancel_requested)
+                r = session.run(runner, kept.snapshot, feedback, cancelled)
             except RefineCancelled:
-                cancelled, r = True, session.result
-            self._refine_result(res, r, n, kept, cancelled, time.monotonic() - t0)
-        except (RefineError, GlanceFailed, CheckpointError, ValueError, OSError) as exc:
-            res.message = str(exc)
-            self.get_logger().error(f"refine_ham: {res.message}")
-        except Exception as exc:  # a bug must still answer the goal with what went wrong
-            res.message = f"internal error: {type(exc).__name__}: {exc}"
-            self.get_logger().error(f"refine_ham: {res.message}\n{traceback.format_exc()}")
-        finally:
-            self._train_lock.release()
-        if cancelled:
-            goal_handle.canceled()
-        elif res.success:
-            self.get_logger().info(f"refine_ham: {res.message}")
-            goal_handle.succeed()
-        else:
-            goal_handle.abort()
-        return res
+                self._refine_result(res, session.result, n, kept, True, 0.0)
+                return "canceled"
+            self._refine_result(res, r, n, kept, False, time.monotonic() - t0)
+            return "succeeded"
+
+        return serve_goal(goal_handle, res, self._train_lock,
+                          "busy: a training or refinement is running", work,
+                          (RefineError, GlanceFailed, CheckpointError, ValueError, OSError),
+                          self.get_logger(), "refine_ham")
 
     def _refine_result(self, res: RefineHam.Result, r, n: int, kept: RefinedCheckpoint,
                        cancelled: bool, took: float) -> None:
@@ -408,7 +346,7 @@ class AgentNode(Node):
         if validation:
             res.validation_accuracy = r.validation_accuracy
         kept.finish(kept.session.model, r)
-        self._models[n] = load_checkpoint(out)  # served as the file holds it
+        self.models.serve(n, out)  # served as the file holds it
         res.success, res.checkpoint = True, str(out)
         chosen = (f"; validation ({len(kept.session.validation)} placements): the snapshot "
                   f"after {r.served_updates} updates, {r.validation_accuracy:.3f}"
@@ -417,50 +355,6 @@ class AgentNode(Node):
                        f"({r.episodes} episodes, {r.updates} updates) in {took:.0f} s{chosen}: "
                        f"accuracy {res.accuracy_before:.3f} -> {res.accuracy_after:.3f}; "
                        f"serving {out}")
-
-    def _publish_belief(self, model: HAM, state, zone: str, done: int, planned: int,
-                        names: list[str], probs: torch.Tensor, goal_handle, x: float, phi: float,
-                        outcome: int) -> None:
-        nxt, _ = model.propose(state.h, greedy=True)
-        self.pub.publish(ObjectBelief(
-            zone=zone, glances_done=done, glances_planned=planned, class_names=names,
-            probabilities=probs.tolist(), next_x=float(nxt[0, 0]),
-            next_phi=float(nxt[0, 1]) * PHI_LIMIT))
-        goal_handle.publish_feedback(IdentifyObject.Feedback(
-            glances_done=done, glances_planned=planned, x=x, phi=phi, outcome=outcome,
-            class_names=names, probabilities=probs.tolist()))
-
-
-class _NodeRunner:
-    """refine_ham's episodes on the node's own robot stack, one after another (a cancel
-    stops after the current episode)."""
-
-    def __init__(self, node: AgentNode, zone: str, names: list[str], cancelled) -> None:
-        self.node, self.zone, self.names, self.cancelled = node, zone, names, cancelled
-
-    def _glance(self, x: float, phi: float) -> np.ndarray:
-        return self.node._image(self.zone, x, phi)
-
-    def _place(self, p: Placement) -> None:
-        self.node._place(self.names[p.obj], self.zone, p.dx, p.dy, p.dyaw)
-
-    def episodes(self, model: HAM, jobs, done) -> list[EpisodeRecord]:
-        out = []
-        for job in jobs:
-            if out and self.cancelled():
-                raise RefineCancelled(len(out))
-            self._place(job.placement)
-            out.append(policy_episode(model, self._glance, job.noise, self.node.matmul.dtype))
-            done(len(out) - 1)
-        return out
-
-    def answers(self, model: HAM, placements, glances: int, done) -> list[int]:
-        out = []
-        for p in placements:
-            self._place(p)
-            out.append(greedy_answer(model, self._glance, glances, self.node.matmul.dtype))
-            done(len(out) - 1, out[-1])
-        return out
 
 
 def _wait(future, timeout: float) -> bool:

@@ -91,6 +91,19 @@ def helper_node(node: Node, suffix: str, argv: Sequence[str] | None = None) -> N
                 use_global_arguments=True)
 
 
+def log_at(node: Node, level: str, text: str) -> None:
+    """Log `text` at `level` (info, warning/warn, error) from a core's log callback: one call
+    site per severity, as rclpy requires; after shutdown (rosout gone) on stderr."""
+    if not node.context.ok():
+        print(f"[{level}] {node.get_name()}: {text}", file=sys.stderr)
+    elif level == "info":
+        node.get_logger().info(text)
+    elif level in ("warning", "warn"):
+        node.get_logger().warning(text)
+    else:
+        node.get_logger().error(text)
+
+
 def init(name: str, args: list[str] | None = None) -> bool:
     """`rclpy.init(args)` after checking the params files `args` (default sys.argv) name: a
     missing or malformed one prints `<name>: error: ...` naming it and returns False."""

@@ -30,7 +30,7 @@ import rclpy
 import serial
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from haptic_common.spinning import run_node
+from haptic_common.spinning import log_at, run_node
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Image
@@ -265,15 +265,7 @@ class MyrmexDriverNode(Node):
         self.link.start()
 
     def _log(self, level: str, msg: str) -> None:
-        # one call per severity: rclpy refuses two severities from one call site
-        if not self.context.ok():  # shutting down: rosout is gone
-            print(f"[{level}] myrmex_driver: {msg}", file=sys.stderr)
-        elif level == "info":
-            self.get_logger().info(msg)
-        elif level == "warn":
-            self.get_logger().warning(msg)
-        else:
-            self.get_logger().error(msg)
+        log_at(self, level, msg)
 
     def _fatal(self, exc: BaseException) -> None:
         """The reader thread died of a bug: end the process (exit 1), never a node that looks

@@ -26,7 +26,7 @@ import rclpy
 from builtin_interfaces.msg import Duration
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from haptic_common.messages import msg_to_image, pose_to_msg, stamp, to_seconds
-from haptic_common.spinning import helper_node, spin_with_helper
+from haptic_common.spinning import helper_node, log_at, spin_with_helper
 from haptic_common.zones import ZoneConfig
 from haptic_msgs.action import ExecuteGlance
 from haptic_msgs.msg import CartesianTarget, ContactEvent, ControllerState, GlanceState
@@ -44,7 +44,6 @@ from .glance_supervisor import ControllerReport, Deviation, GlanceSupervisor
 FEEDBACK_PERIOD = 0.1  # s wall: feedback, also while a goal waits for its inputs
 EVENT_KINDS = {"tactile": ContactEvent.TACTILE, "high_force": ContactEvent.HIGH_FORCE,
                "deviation": ContactEvent.DEVIATION}
-LOG_LEVELS = ("info", "warning", "error")
 
 
 def _duration(seconds: float) -> Duration:
@@ -135,13 +134,7 @@ class GlanceControllerNode(Node):
 
     # ------------------------------------------------------------------ outputs
     def _log(self, level: str, text: str) -> None:
-        # one call site per severity: rclpy's logger refuses a mix at one site
-        if level == "error":
-            self.get_logger().error(text)
-        elif level == "warning":
-            self.get_logger().warning(text)
-        else:
-            self.get_logger().info(text)
+        log_at(self, level, text)
 
     def _send(self, req) -> None:
         t = CartesianTarget(

@@ -5,9 +5,9 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
+from haptic_bringup.render import glance
 from haptic_common.zones import zone_sensor_pose
 from haptic_description.kinematics import Kinematics, orientation_error
-from haptic_sim.render import glance
 from haptic_sim.simulator import HapticSimulator
 
 

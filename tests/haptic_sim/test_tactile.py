@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from haptic_bringup.render import glance
 from haptic_glance_controller.plain_loop import LoopResult
-from haptic_sim.render import glance
 from haptic_sim.simulator import HapticSimulator
 from haptic_sim.tactile import block_reduce, normalise, raster_order
 

@@ -25,7 +25,9 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
-  <!-- mujoco (pip): collect_dataset records its version. The graphs run haptic_sim, haptic_glance_controller and ham_agent nodes. -->
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-pil</exec_depend>
+  <!-- mujoco (pip): collect_dataset records its version. The graphs run haptic_sim, haptic_glance_controller and ham_agent nodes; haptic_sim_render (render.py) runs the sim with the glance machine in the plain loop. -->
   <!-- ray (pip): the cluster runs (a Ray address option, haptic_bringup.cluster); local runs need none. -->
 
   <test_depend>python3-pytest</test_depend>

@@ -22,6 +22,7 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
+            "haptic_sim_render = haptic_bringup.render:main",
             "haptic_launch = haptic_bringup.launcher:main",
             "graph_monitor = haptic_bringup.graph_monitor:main",
             "collect_dataset = haptic_bringup.collect:main",

@@ -18,12 +18,9 @@
   <exec_depend>haptic_common</exec_depend>
   <exec_depend>haptic_description</exec_depend>
   <exec_depend>haptic_drivers</exec_depend>
-  <exec_depend>haptic_glance_controller</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <exec_depend>python3-matplotlib</exec_depend>
-  <exec_depend>python3-pil</exec_depend>
-  <!-- mujoco (pip): installed from PyPI by requirements.txt / the Dockerfile (no rosdep key). haptic_glance_controller: the render tool runs the glance state machine. -->
+  <!-- mujoco (pip): installed from PyPI by requirements.txt / the Dockerfile (no rosdep key). -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -23,7 +23,6 @@ setup(
     entry_points={
         "console_scripts": [
             "sim_node = haptic_sim.sim_node:main",
-            "haptic_sim_render = haptic_sim.render:main",
         ],
     },
 )

@@ -21,8 +21,7 @@ import numpy as np
 
 if TYPE_CHECKING:
     from haptic_glance_controller.plain_loop import LoopResult
-
-    from .simulator import HapticSimulator
+    from haptic_sim.simulator import HapticSimulator
 
 # mujoco picks its GL backend when first imported: choose EGL (headless) before that happens;
 # everything that imports mujoco is therefore imported inside the functions below.
@@ -122,7 +121,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--no-atlas", action="store_true", help="only render scene.png")
     args = parser.parse_args(argv)
 
-    from .simulator import HapticSimulator
+    from haptic_sim.simulator import HapticSimulator
 
     sim = HapticSimulator(args.config)
     zone = args.zone or next(iter(sim.config.zones))

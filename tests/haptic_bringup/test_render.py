@@ -10,7 +10,7 @@ import pytest
 def test_render_writes_a_scene_png(tmp_path):
     env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     out = subprocess.run(
-        [sys.executable, "-m", "haptic_sim.render", "--out", str(tmp_path), "--no-atlas"],
+        [sys.executable, "-m", "haptic_bringup.render", "--out", str(tmp_path), "--no-atlas"],
         capture_output=True, text=True, timeout=120, env=env,
     )
     if out.returncode != 0 and "gl" in out.stderr.lower() and "context" in out.stderr.lower():

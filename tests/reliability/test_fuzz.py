@@ -270,24 +270,31 @@ class Driver:
         self.g.executor.spin_once(timeout_sec=0.02)
         return np.array(self.last.position)
 
-    def fuzz_commands(self, data, interface: str) -> None:
-        """One bad command of every kind, each refused (counted) without motion."""
+    def fuzz_commands(self, data, interface: str) -> list[tuple[str, int, int, float]]:
+        """One bad command of every kind: (kind, refusals counted before, after, how far the
+        arm moved [rad]) for each."""
+        out = []
         for kind in COMMAND_KINDS:
             rejected = self.info().rejected_commands
             _, msg = data.draw(bad_commands(self.limits_now(), kind), label=kind)
             self.pub.publish(msg)
             sent(interface, kind)
-            want = rejected + 1
             got: list[int] = []
 
-            def counted(want=want, got=got) -> bool:
+            def counted(want=rejected + 1, got=got) -> bool:
                 got.append(self.info().rejected_commands)
                 return got[-1] >= want
 
             self.g.spin_until(counted, 10, f"{interface} to reject a '{kind}' command")
-            assert got[-1] == want, f"{kind}: rejected_commands {rejected} -> {got[-1]}"
-            np.testing.assert_allclose(self.position(), self.limits.q, atol=STILL,
-                                       err_msg=f"the arm moved on a rejected '{kind}' command")
+            moved = float(np.abs(self.position() - self.limits.q).max())
+            out.append((kind, rejected, got[-1], moved))
+        return out
+
+    def moved_since(self, before: np.ndarray) -> float:
+        """How far the arm moved since `before` [rad], a republish period (0.1 s) later."""
+        t = time.monotonic() + 0.15
+        self.g.spin_until(lambda: time.monotonic() > t, 5, "a moment")
+        return float(np.abs(self.position() - before).max())
 
     def good_command(self) -> None:
         """A command at the measured position is accepted (the state steps, nothing is
@@ -329,18 +336,20 @@ def bad_placements(draw, zones, objects, half_width: float, mock: bool, kind: st
     return kind, PlaceObject.Request(object=obj, zone=zone, dx=off[0], dy=off[1], dyaw=off[2])
 
 
-def fuzz_placements(g: RosGraph, drv: Driver, data, interface: str, mock: bool) -> None:
+def fuzz_placements(g: RosGraph, drv: Driver, data, interface: str, mock: bool):
+    """Six bad placements: their answers (kind, request, response), the placed objects
+    before and after, and how far the arm moved [rad]."""
     place, info = drv.sim_clients()
     sim = g.call(info, GetSimInfo.Request())
     before = drv.position()
+    answers = []
     for kind in PLACE_KINDS * 2:  # six requests per example: the service answers in ~ms
         _, req = data.draw(bad_placements(tuple(sim.zones), tuple(sim.objects),
                                           min(sim.zone_half_widths), mock, kind), label=kind)
-        res = g.call(place, req)
+        answers.append((kind, req, g.call(place, req)))
         sent(interface, kind)
-        assert not res.success and res.message, f"{kind}: {req} -> {res}"
-    assert list(g.call(info, GetSimInfo.Request()).placed) == list(sim.placed)
-    drv.assert_still(before, "bad placements")
+    after = list(g.call(info, GetSimInfo.Request()).placed)
+    return answers, list(sim.placed), after, drv.moved_since(before)
 
 
 # ------------------------------------------------------------------------------- the glance stack
@@ -404,13 +413,20 @@ def stack(graphs) -> GlanceStack:
 @fuzz(5)
 @given(data=st.data())
 def test_sim_refuses_bad_joint_commands_without_moving(stack, data) -> None:
-    stack.driver.fuzz_commands(data, "haptic_sim joint_impedance_command")
+    for kind, before, after, moved in stack.driver.fuzz_commands(
+            data, "haptic_sim joint_impedance_command"):
+        assert after == before + 1, f"{kind}: rejected_commands {before} -> {after}"
+        assert moved < STILL, f"the arm moved {moved:.2e} rad on a rejected '{kind}' command"
 
 
 @fuzz(8)
 @given(data=st.data())
 def test_sim_refuses_bad_placements(stack, data) -> None:
-    fuzz_placements(stack.g, stack.driver, data, "haptic_sim sim/place_object", mock=False)
+    answers, placed, after, moved = fuzz_placements(stack.g, stack.driver, data,
+                                                    "haptic_sim sim/place_object", mock=False)
+    for kind, req, res in answers:
+        assert not res.success and res.message, f"{kind}: {req} -> {res}"
+    assert after == placed and moved < STILL, (placed, after, moved)
 
 
 TARGET_KINDS = ("position non-finite", "position unreachable", "quaternion zero",
@@ -710,8 +726,8 @@ class StreamNode:
         self.g.spin_until(lambda: self.pub.get_subscription_count() > 0, 60,
                           f"{self.name} to subscribe {self.in_topic}")
 
-    def send(self, bad, good, kind: str = "") -> None:
-        """`bad` must give nothing, `good` (sent after it) its output."""
+    def send(self, bad, good, kind: str = "") -> bool:
+        """Send `bad`, then `good`; wait for `good`'s output. Whether `bad` gave one."""
         sec_bad, sec_good = self.next_sec, self.next_sec + 1
         self.next_sec += 2
         _set_sec(bad, sec_bad)
@@ -722,7 +738,7 @@ class StreamNode:
         sent(self.interface, kind)
         self.g.spin_until(lambda: sec_good in self.out_stamps, 10,
                           f"{self.name}'s output for a good message after a bad one")
-        assert sec_bad not in self.out_stamps, f"{self.name} published for a bad message"
+        return sec_bad in self.out_stamps
 
     def dropped(self) -> int:
         """The node's own count of dropped messages (its last throttled log line)."""
@@ -742,13 +758,20 @@ def views(graphs) -> DriverAndViews:
 @fuzz(5)
 @given(data=st.data())
 def test_mock_driver_refuses_bad_joint_commands_without_moving(views, data) -> None:
-    views.driver.fuzz_commands(data, "mock_driver joint_impedance_command")
+    for kind, before, after, moved in views.driver.fuzz_commands(
+            data, "mock_driver joint_impedance_command"):
+        assert after == before + 1, f"{kind}: rejected_commands {before} -> {after}"
+        assert moved < STILL, f"the arm moved {moved:.2e} rad on a rejected '{kind}' command"
 
 
 @fuzz(8)
 @given(data=st.data())
 def test_mock_driver_refuses_bad_placements(views, data) -> None:
-    fuzz_placements(views.g, views.driver, data, "mock_driver sim/place_object", mock=True)
+    answers, placed, after, moved = fuzz_placements(views.g, views.driver, data,
+                                                    "mock_driver sim/place_object", mock=True)
+    for kind, req, res in answers:
+        assert not res.success and res.message, f"{kind}: {req} -> {res}"
+    assert after == placed and moved < STILL, (placed, after, moved)
 
 
 def _image(encoding: str, height: int, width: int, step: int, data: bytes,
@@ -861,7 +884,8 @@ def test_adapters_and_views_drop_bad_messages(views, data) -> None:
     for name, strategy in strategies.items():
         for kind in STREAM_KINDS[name]:
             _, bad = data.draw(strategy(kind), label=f"{name} {kind}")
-            views.streams[name].send(bad, _good(name, joints), kind)
+            assert not views.streams[name].send(bad, _good(name, joints), kind), \
+                f"{name} published for a bad message ({kind})"
 
 
 def test_views_counted_every_drop_and_the_driver_still_works(views) -> None:
@@ -879,7 +903,7 @@ def test_views_counted_every_drop_and_the_driver_still_works(views) -> None:
             "ft_adapter": _nan_wrench(),
             "robot_state_publisher": JointState(name=["no_such_joint"], position=[0.0])}
     for name, s in views.streams.items():
-        s.send(last[name], _good(name, joints), "last")
+        assert not s.send(last[name], _good(name, joints), "last"), name
         views.g.spin_until(lambda s=s: s.dropped() == s.sent_bad, 5,
                            f"{name}'s log to count {s.sent_bad} drops")
     views.driver.good_command()

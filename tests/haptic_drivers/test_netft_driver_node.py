@@ -165,8 +165,9 @@ def test_silent_box_goes_stale_and_recovers_faults_are_counted(ros_graph, box_lo
     assert listen.diags[-1].level == DiagnosticStatus.WARN
     assert "lost" in listen.diags[-1].message and "late or duplicate" in listen.diags[-1].message
     box.set_faults(loss=0.0, reorder=0.0)
-    box_st = box.status()
     v = listen.wait_diag(lambda s, v: s.level == DiagnosticStatus.OK, "OK after the faults")
+    box_st = box.status()  # after the faults ended: a record the box was still deciding on
+    # when they were switched off is in both counts
     lost, late = (int(v[k]) - int(v0[k]) for k in ("lost", "out_of_order"))
     dropped, reordered = (box_st[k] - box0[k] for k in ("dropped", "reordered"))
     assert 0.8 * dropped <= lost <= dropped and late <= reordered

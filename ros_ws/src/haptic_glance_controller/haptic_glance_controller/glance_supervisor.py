@@ -37,7 +37,6 @@ from typing import Any
 from .glance_machine import (
     Action,
     GlanceMachine,
-    GlanceRequestError,
     GlanceResult,
     MotionRequest,
     Outcome,
@@ -388,14 +387,3 @@ class GlanceSupervisor:
             return ContactReport("tactile", r.event_tactile_max, p.pressure_threshold)
         return None
 
-
-__all__ = [
-    "MAX_RESYNCS",
-    "RESYNC_WINDOW",
-    "SYNC_TOLERANCE",
-    "ContactReport",
-    "ControllerReport",
-    "Deviation",
-    "GlanceRequestError",
-    "GlanceSupervisor",
-]

@@ -27,7 +27,7 @@ ROS = {"rclpy", "builtin_interfaces", "std_msgs", "sensor_msgs", "geometry_msgs"
 # Interface packages a node may need without importing them: the recorder, player and bridge
 # load message classes by type name (haptic_common.interfaces.message_class).
 INTERFACES = {"haptic_msgs", "tf2_msgs"}
-NOT_ON_ROBOT = {"haptic_sim"}  # the simulator: a robot computer runs without it
+NOT_ON_ROBOT = {"haptic_sim", "haptic_emulators"}  # a robot computer runs without them
 
 
 def imports_of(package: str) -> set[str]:

@@ -66,6 +66,7 @@ from haptic_common.spinning import (
     helper_node,
     init,
     spin_with_helper,
+    wait_future,
 )
 from haptic_dataset.dataset import DatasetError, load_dataset
 from haptic_dataset.paths import default_dataset_path
@@ -198,7 +199,6 @@ class AgentNode(Node):
                 res.label, res.probabilities, res.class_names = (ident.label,
                                                                  ident.probabilities, names)
             res.message = ident.summary(n, sure)
-            res.wall_time = time.monotonic() - t0
             if ident.cancelled:
                 return "canceled"
             res.success = True
@@ -261,9 +261,10 @@ class AgentNode(Node):
     def _place(self, obj: str, zone: str, dx: float, dy: float, dyaw: float) -> None:
         fut = self.place.call_async(PlaceObject.Request(object=obj, zone=zone, dx=dx, dy=dy,
                                                         dyaw=dyaw))
-        if not _wait(fut, PLACE_TIMEOUT_S):
-            raise RefineError(f"sim/place_object did not answer in {PLACE_TIMEOUT_S:g} s")
-        res = fut.result()
+        try:
+            res = wait_future(fut, PLACE_TIMEOUT_S, "sim/place_object did not answer")
+        except TimeoutError as exc:
+            raise RefineError(str(exc)) from None
         if not res.success:
             raise RefineError(f"placing {obj} in {zone} failed: {res.message}")
 
@@ -355,13 +356,6 @@ class AgentNode(Node):
                        f"({r.episodes} episodes, {r.updates} updates) in {took:.0f} s{chosen}: "
                        f"accuracy {res.accuracy_before:.3f} -> {res.accuracy_after:.3f}; "
                        f"serving {out}")
-
-
-def _wait(future, timeout: float) -> bool:
-    """Block until `future` (completed by the io thread) is done; False after `timeout` s."""
-    done = threading.Event()
-    future.add_done_callback(lambda _f: done.set())
-    return done.wait(timeout)
 
 
 def main(args: list[str] | None = None) -> int:

@@ -74,11 +74,10 @@ def touched(result: ExecuteGlance.Result) -> bool:
 class GlanceClient:
     """execute_glance goals with the policy of the module docstring."""
 
-    def __init__(self, node: Node, spin: Node | None = None, action: str = ACTION,
-                 sleep: Callable[[float], None] = time.sleep) -> None:
+    def __init__(self, node: Node, spin: Node | None = None, action: str = ACTION) -> None:
         self.client = SafeActionClient(node, ExecuteGlance, action)
         self.name = self.client._action_name
-        self._spin, self._sleep = spin, sleep
+        self._spin = spin
         # spinning it here: an executor of the node's own context (it may not be the default)
         self._executor = None if spin is None else SingleThreadedExecutor(context=spin.context)
         self._stalled_at = -float("inf")  # monotonic time this process last found it stalled
@@ -96,7 +95,7 @@ class GlanceClient:
             res = self._goal(goal, deadline, timeout)
             if res.outcome != R.BUSY or time.monotonic() + BUSY_RETRY_S > busy_until:
                 return res
-            self._sleep(BUSY_RETRY_S)
+            time.sleep(BUSY_RETRY_S)
 
     # ------------------------------------------------------------------ one goal
     def _waiter(self, future) -> Callable[[float], bool]:
